@@ -41,6 +41,7 @@ import os
 import signal
 import struct
 import subprocess
+import tempfile
 import threading
 import time
 
@@ -565,12 +566,18 @@ class Processes:
     ``prefix``: install prefix (default: from the ament index); ``env``: environment (default:
     this process's). Use as a context manager: every process still running at the end is sent
     SIGINT, then SIGKILL after ``grace`` seconds.
+
+    Each process's stdout and stderr go to ``<log_dir>/<name>.log`` (:meth:`log` reads it);
+    without ``log_dir``, to a temporary directory removed by :meth:`close`. Never to a pipe:
+    nobody reads one while a run lasts, and a node that has logged a pipe's 64 kB would
+    block in its next log call (a real-time run froze that way).
     """
 
     def __init__(self, prefix=None, env=None, log_dir=None, grace=5.0):
         self.prefix = prefix or package_prefix()
         self.env = dict(os.environ if env is None else env)
-        self.log_dir = log_dir
+        self._tmp = None if log_dir else tempfile.TemporaryDirectory(prefix='mrac-logs-')
+        self.log_dir = str(log_dir) if log_dir else self._tmp.name
         self.grace = grace
         self.procs = {}
 
@@ -593,14 +600,21 @@ class Processes:
             cmd += ['-p', f'{key}:={_yaml_value(value)}']
         cmd += list(ros_args)
         name = name or exe
-        out = subprocess.PIPE
-        if self.log_dir:
-            os.makedirs(self.log_dir, exist_ok=True)
-            out = open(os.path.join(self.log_dir, f'{name}.log'), 'wb')
-        proc = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT
-                                if self.log_dir else subprocess.PIPE, start_new_session=True)
+        os.makedirs(self.log_dir, exist_ok=True)
+        with open(self.log_path(name), 'ab') as out:    # a restart appends
+            proc = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
         self.procs[name] = proc
         return proc
+
+    def log_path(self, name):
+        """Return the file that holds process ``name``'s output."""
+        return os.path.join(self.log_dir, f'{name}.log')
+
+    def log(self, name):
+        """Return what process ``name`` has written so far (stdout and stderr)."""
+        with open(self.log_path(name), encoding='utf-8', errors='replace') as f:
+            return f.read()
 
     def stop(self, name, sig=signal.SIGINT, timeout=None):
         """Send ``sig`` to process ``name`` (by PID), wait; return its exit code."""
@@ -613,10 +627,9 @@ class Processes:
                 self.stop(name)
             except Exception:  # noqa: B902
                 pass
-            proc = self.procs.pop(name)
-            for stream in (proc.stdout, proc.stderr):
-                if stream is not None:
-                    stream.close()
+            self.procs.pop(name)
+        if self._tmp is not None:
+            self._tmp.cleanup()
 
 
 #: Header stamp of a little-endian CDR message (after the 4-byte encapsulation header).

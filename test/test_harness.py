@@ -99,3 +99,19 @@ def _overrides(params):
     from rclpy.parameter import Parameter
     values = dict(params, voltage=2.0, lockstep=False)
     return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def test_processes_never_block_a_child_that_writes_more_than_a_pipe_holds(tmp_path):
+    # A node that logs more than a pipe's 64 kB must not freeze (a real-time run froze so).
+    from mr_adaptive_control.harness import Processes
+    script = tmp_path / 'chatty'
+    script.write_text('#!/bin/sh\nhead -c 1000000 /dev/zero | tr "\\0" x >&2\necho done\n')
+    script.chmod(0o755)
+    with Processes(prefix=str(tmp_path), grace=1.0) as procs:
+        procs.executable = lambda exe: str(tmp_path / exe)
+        proc = procs.start('chatty')
+        assert proc.wait(timeout=20.0) == 0
+        text = procs.log('chatty')
+        assert len(text) == 1_000_000 + len('done\n') and text.endswith('done\n')
+        log_dir = procs.log_dir
+    assert not (tmp_path / log_dir).exists()        # the temporary logs went with it
