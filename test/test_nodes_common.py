@@ -106,3 +106,32 @@ def test_a_bad_set_is_refused_with_the_rule_and_a_nan_sample_fails_safe():
         if node is not None:
             node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate():
+    import time
+    import rclpy
+    from mr_adaptive_control.nodes.common import Diagnostics, DIAGNOSTICS_MIN_GAP_S, OK, WARN
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('diag_rate', context=context)
+    try:
+        diag = Diagnostics(node, 10.0)
+        sent = []
+        diag.pub.publish = lambda msg: sent.append(
+            (msg.status[0].level, msg.status[0].message))
+        diag.report(ERROR, 'fail-safe at sample 0')
+        assert sent == [(ERROR, 'fail-safe at sample 0')]      # a rise: published at once
+        start = time.monotonic()
+        for k in range(2000):                       # a late input every other sample
+            diag.report(WARN if k % 2 else OK, f'sample {k}')
+        elapsed = time.monotonic() - start
+        assert len(sent) <= 2 + 2 * elapsed / DIAGNOSTICS_MIN_GAP_S, len(sent)
+        assert (diag.level, diag.reason) == (WARN, 'sample 1999')   # the state is current
+        diag.report(ERROR, 'stale input')
+        assert sent[-1] == (ERROR, 'stale input')                 # rises are never delayed
+        diag.publish()                                              # the periodic report
+        assert sent[-1] == (ERROR, 'stale input')
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=context)

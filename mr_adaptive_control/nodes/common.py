@@ -238,11 +238,21 @@ def _rate_check(name, value):
 
 
 # -- diagnostics -----------------------------------------------------------------------------
+#: Seconds between two /diagnostics publications caused by changes that are not a rise.
+DIAGNOSTICS_MIN_GAP_S = 0.1
+
+
 class Diagnostics:
     """
     One DiagnosticStatus per node on ``/diagnostics``: level, reason and counters.
 
-    Published every ``period`` seconds (steady clock) and at once when the level changes.
+    Published every ``period`` seconds (steady clock), and at once when the level rises above
+    the one last published (a fail-safe is visible without waiting for the period). Other
+    changes (a lower level, a new reason) are published at once only when the last
+    publication is :data:`DIAGNOSTICS_MIN_GAP_S` old, else with the next period: a late
+    input that flips a node between OK and WARN every few samples costs no message per flip
+    (at 1 kHz such flips once cost more than the samples and made them later still).
+    WARN and ERROR reasons are logged when the level changes, at most once a second each.
     ``counters`` (a callable returning a dict) is read at each publication, so counting costs
     nothing per sample.
     """
@@ -255,20 +265,24 @@ class Diagnostics:
         self.level = OK
         self.reason = 'starting'
         self.values = {}
-        self.history = []
+        self._published_level = OK
+        self._published_at = -math.inf
         self._timer = node.create_timer(period, self.publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def report(self, level, reason):
-        """Set the level and reason; publish immediately if either changed."""
-        if level != self.level or reason != self.reason:
-            self.level = level
-            self.reason = reason
-            self.history.append((time.monotonic(), level, reason))
+        """Set the level and reason; publish at once if the level rose (see the class)."""
+        if level == self.level and reason == self.reason:
+            return
+        if level != self.level:
             if level == ERROR:
-                self.node.get_logger().error(reason)
+                self.node.get_logger().error(reason, throttle_duration_sec=1.0)
             elif level == WARN:
-                self.node.get_logger().warning(reason)
+                self.node.get_logger().warning(reason, throttle_duration_sec=1.0)
+        self.level = level
+        self.reason = reason
+        if (level > self._published_level
+                or time.monotonic() - self._published_at >= DIAGNOSTICS_MIN_GAP_S):
             self.publish()
 
     def publish(self):
@@ -281,6 +295,8 @@ class Diagnostics:
         status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.node.get_clock().now().to_msg()
+        self._published_level = self.level
+        self._published_at = time.monotonic()
         try:
             self.pub.publish(msg)
         except Exception:  # noqa: B902 - the context may be shutting down
