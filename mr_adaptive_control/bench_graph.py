@@ -20,7 +20,9 @@ this process, the three controllers as the installed executables that ``ros2 run
 skipped with the reason when the package is not built). Goals: composed p99 < 0.5 ms and
 < 0.1 % late, four processes p99 < 1 ms and < 1 % late; the highest rate meeting each is
 reported. Late is the share of plant samples stepped without their own voltage (held or
-fail-safe). Statistics leave out the first second (start-up). The real-time rows run under
+fail-safe). Statistics leave out the first second (start-up). Each real-time row reports
+the host's steal (the share of CPU time the hypervisor gave to other machines meanwhile,
+from /proc/stat): on a virtual machine it decides the tail. The real-time rows run under
 SCHED_FIFO: ``MRAC_RT_PRIORITY`` if set (0: none), else priority 50 when root; this process
 switches to it for those rows only and the children get it through the environment; one row
 without it (1 kHz, four processes) shows what it buys. The recorder process is measured
@@ -32,6 +34,7 @@ would not fit the time budget are skipped with that reason in the table.
 
 import contextlib
 import gc
+import math
 import os
 import shutil
 import signal
@@ -73,6 +76,30 @@ def _cpu_share(pid, before, seconds):
     if before is None or after is None:
         return float('nan')
     return (after - before) / seconds
+
+
+def _cpu_ticks():
+    """Return (steal, total) CPU ticks of the machine from /proc/stat (None if unreadable)."""
+    try:
+        with open('/proc/stat') as handle:
+            fields = [int(v) for v in handle.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    # user nice system idle iowait irq softirq steal guest guest_nice; guest is in user
+    return (fields[7], sum(fields[:8])) if len(fields) >= 8 else None
+
+
+def _steal_share(before):
+    """
+    Return the share of CPU time the hypervisor took from this machine since ``before``.
+
+    A virtual machine's CPUs stop while the host runs others; a real-time row measured then
+    is late for reasons outside the graph, so each row reports it.
+    """
+    after = _cpu_ticks()
+    if before is None or after is None or after[1] == before[1]:
+        return float('nan')
+    return (after[0] - before[0]) / (after[1] - before[1])
 
 
 def _stats(latency_s):
@@ -348,9 +375,11 @@ def pipeline_floor(seconds, rate=RATE_HZ, processes=False, priority=None):
         _spin(executor, 1.0 if processes else 0.2)   # the other hops' discovery
         cpu0 = {p.pid: _cpu_seconds(p.pid) for p in procs}
         own0 = time.process_time()
+        ticks = _cpu_ticks()
         running[0] = True
         _spin(executor, seconds + SETTLE_S)
         running[0] = False
+        steal = _steal_share(ticks)
         own = time.process_time() - own0
         cpu = {f'hop_{i + 1}': _cpu_share(p.pid, cpu0[p.pid], seconds + SETTLE_S)
                for i, p in enumerate(procs)}
@@ -362,7 +391,7 @@ def pipeline_floor(seconds, rate=RATE_HZ, processes=False, priority=None):
         result = _stats(lat)
         result.update(late_share=late, jitter_p99_ms=_jitter_p99(sent[first:k[0]], period),
                       samples=int(lat.size), missing=int(np.sum(~np.isfinite(lat))),
-                      cpu=cpu)
+                      cpu=cpu, host_steal_share=steal)
         return result
     finally:
         _stop(procs)
@@ -428,9 +457,11 @@ def _measured_window(graph, seconds, rate, pids=None):
     first = plant.plant.k
     cpu0 = {name: _cpu_seconds(pid) for name, pid in (pids or {}).items()}
     cpu = time.process_time()
+    ticks = _cpu_ticks()
     graph.spin(seconds)
     cpu = time.process_time() - cpu
     result = _plant_window(plant, first, plant.plant.k, cpu, seconds, rate)
+    result['host_steal_share'] = _steal_share(ticks)
     if pids:
         result['cpu'] = {'plant (bench process)': cpu / seconds}
         result['cpu'].update({name: _cpu_share(pid, cpu0[name], seconds)
@@ -713,7 +744,7 @@ def bag_bytes(directory, simulated):
 def _latency_cells(row):
     return (f'{row["p50_ms"]:.3f} / {row["p99_ms"]:.3f} / {row["max_ms"]:.2f}',
             f'{row["jitter_p99_ms"]:.3f}', f'{100 * row["late_share"]:.3f} %',
-            f'{row.get("missing", 0)}')
+            f'{row.get("missing", 0)}', f'{100 * row.get("host_steal_share", math.nan):.2f} %')
 
 
 def _cpu_cell(row):
@@ -735,12 +766,13 @@ class _Table:
 
     def header(self):
         self.out('| real time | scheduling | s | latency p50 / p99 / max (ms) '
-                 '| period jitter p99 (ms) | late | missing | p99 ratio to floor | goal | CPU |')
-        self.out('|---|---|---|---|---|---|---|---|---|---|')
+                 '| period jitter p99 (ms) | late | missing | host steal | p99 ratio to floor '
+                 '| goal | CPU |')
+        self.out('|---|---|---|---|---|---|---|---|---|---|---|')
 
     def skip(self, key, label, reason):
         self.results[key] = {'skipped': reason}
-        self.out(f'| {label} | skipped: {reason} | | | | | | | | |')
+        self.out(f'| {label} | skipped: {reason} | | | | | | | | | |')
 
     def row(self, key, label, policy, seconds, row, floor=None, layout=None):
         row = dict(row, scheduling=policy, seconds=seconds)

@@ -1,0 +1,33 @@
+"""The benchmark's own arithmetic: host steal and the real-time table (no timing here)."""
+
+import math
+
+from mr_adaptive_control import bench_graph as B
+
+
+def test_steal_share_is_the_hosts_share_of_the_cpu_ticks_in_the_window(monkeypatch):
+    monkeypatch.setattr(B, '_cpu_ticks', lambda: (130, 2000))
+    assert B._steal_share((30, 1000)) == 0.1
+    assert math.isnan(B._steal_share(None))
+    assert math.isnan(B._steal_share((130, 2000)))      # no tick passed
+
+
+def test_this_machine_reports_cpu_ticks():
+    ticks = B._cpu_ticks()
+    assert ticks is None or 0 <= ticks[0] <= ticks[1]
+
+
+def test_real_time_row_prints_steal_and_the_goal_verdict():
+    lines, results = [], {}
+    table = B._Table(lines.append, results)
+    table.header()
+    row = {'p50_ms': 0.5, 'p99_ms': 0.9, 'max_ms': 3.0, 'jitter_p99_ms': 0.1,
+           'late_share': 0.004, 'missing': 0, 'host_steal_share': 0.0123,
+           'cpu': {'plant': 0.3}}
+    table.row('rt', 'four processes', 'SCHED_FIFO 50', 10.0, row, layout='processes')
+    assert '1.23 %' in lines[-1] and 'met' in lines[-1]
+    assert lines[0].count('|') == lines[-1].count('|')
+    assert results['rt']['goal_met'] is True
+    row['late_share'] = 0.02
+    table.row('rt2', 'four processes', 'SCHED_FIFO 50', 10.0, row, layout='processes')
+    assert 'missed' in lines[-1] and results['rt2']['goal_met'] is False
