@@ -100,6 +100,21 @@ def test_a_reader_in_another_context_gets_dds_and_the_local_one_no_duplicate(ctx
     assert _stamps(remote) == list(range(40)) and pub.dds_writes == 40
 
 
+def test_a_topic_nobody_reads_costs_no_dds_write_until_a_reader_matches(ctx):
+    c, other = ctx(), ctx()
+    pub = intra.publisher(c.node('a'), JointState, TOPIC, T.SAMPLE_QOS)
+    for k in range(10):
+        pub.publish(ENCODE(k, (float(k),)))
+    assert pub.dds_writes == 0
+    remote = []
+    intra.subscribe(other.node('far'), JointState, TOPIC, remote.append, T.SAMPLE_QOS)
+    assert c.spin_until(lambda: pub.get_subscription_count() == 1)
+    for k in range(10, 20):
+        pub.publish(ENCODE(k, (float(k),)))
+    assert other.spin_until(lambda: len(remote) >= 10)
+    assert _stamps(remote) == list(range(10, 20)) and pub.dds_writes == 10
+
+
 def test_keep_last_depth_holds_for_local_delivery(ctx):
     c = ctx()
     pub = intra.publisher(c.node('a'), JointState, TOPIC, T.SAMPLE_QOS)

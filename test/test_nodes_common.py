@@ -135,3 +135,64 @@ def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate():
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a_sample():
+    import time
+    import numpy as np
+    import rclpy
+    from rclpy.parameter import Parameter
+    from mr_adaptive_control.core.signals import Measurement
+    from mr_adaptive_control.nodes.common import make_executor
+    from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
+    rate, timeout = 100.0, 3
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = executor = None
+
+    def feed(k):
+        meas = Measurement(t=k / rate, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
+                           ground_acc=0.0, force=0.0, stroke=0.0, stroke_rate=0.0,
+                           voltage=0.0)
+        for name, msg in T.measurement_messages(
+                meas, T.ns_to_stamp(round(k * 1e9 / rate))).items():
+            node.assembler.add(name, msg)
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        node = ConstantVoltageNode(context=context, use_global_arguments=False,
+                                   parameter_overrides=[
+                                       Parameter('rate_hz', value=rate),
+                                       Parameter('timeout_periods', value=timeout),
+                                       Parameter('voltage', value=1.0)])
+        executor = make_executor(context)
+        executor.add_node(node)
+        sent = []
+        publish = node.publish_voltage
+        node.publish_voltage = lambda k, v: sent.append((time.monotonic(), k, publish(k, v)))
+        spin(0.2)
+        assert sent == []                          # no sample yet: nothing to guard
+        slow = node._watchdog.timer_period_ns
+        assert slow == timeout * 10_000_000
+        feed(0)
+        fed = time.monotonic()
+        spin(0.6)
+        fail_safe = [(t, v) for t, _, v in sent[1:]]
+        assert fail_safe and all(v == 0.0 for _, v in fail_safe)
+        first = fail_safe[0][0] - fed
+        assert timeout / rate <= first <= (2 * timeout + 2) / rate, first
+        span = fail_safe[-1][0] - fail_safe[0][0]
+        assert len(fail_safe) >= 0.7 * span * rate, (len(fail_safe), span)   # every period
+        assert node.diag.level == ERROR
+        feed(1)
+        assert node._watchdog.timer_period_ns == slow and sent[-1][2] == 1.0
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=context)

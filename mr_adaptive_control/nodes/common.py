@@ -18,7 +18,11 @@ publishes the result stamped with the sample's own t_k.
   inputs are non-finite or older than ``timeout_periods`` samples, and, in real time, on a
   steady-clock watchdog when no sample at all has come for ``timeout_periods`` periods; the
   reason goes to ``/diagnostics`` as ERROR and the node recovers on the next good sample. The
-  published voltage is always clipped into [0, v_max] (NaN -> fail-safe).
+  published voltage is always clipped into [0, v_max] (NaN -> fail-safe). While samples come
+  the watchdog looks every ``timeout_periods`` periods, so it speaks 1 to 2 timeouts after
+  the last sample; once it has spoken, every period until a sample comes. (A check every
+  period cost the inverse controller a quarter of its CPU in wake-ups at 1 kHz; the plant
+  applies its own fail-safe after exactly ``timeout_periods`` periods without a voltage.)
 - Parameters: every value is checked when declared and when set (``Param.check`` plus a dry
   run of the node's core-object builder), so a bad value is refused with the core's
   ``ConfigError`` message naming the parameter and the rule. ``main`` prints one line and
@@ -485,11 +489,12 @@ class SampleNode(Node):
         for topic in sensors + list(self.SECONDARY):
             self._subscribe(topic)
         self.voltage_pub = None
+        self._watch_stale = False
         self._voltage_encoder = T.JointStateEncoder([T.VOLTAGE_NAME])
         if self.PUBLISHES_VOLTAGE:
             self.voltage_pub = self.publisher_for(T.VOLTAGE)
             if not self.lockstep:
-                self._watchdog = intra.timer(self, self.sample_clock.dt, self._watch,
+                self._watchdog = intra.timer(self, self._watch_period(False), self._watch,
                                              Clock(clock_type=ClockType.STEADY_TIME))
         self.diag.report(OK, 'waiting for samples')
 
@@ -529,7 +534,17 @@ class SampleNode(Node):
         """Create a publisher of a contract topic under the node's namespace."""
         return intra.publisher(self, T.message_class(topic), T.node_name_of(topic), topic.qos)
 
+    def _watch_period(self, stale):
+        """Watchdog period (s): every period once stale, else every ``timeout_periods``."""
+        return self.sample_clock.dt * (1 if stale else self.timeout_periods)
+
+    def _set_watch(self, stale):
+        self._watch_stale = stale
+        self._watchdog.timer_period_ns = round(self._watch_period(stale) * 1e9)
+
     def _on_sample(self, k, parts, held):
+        if self._watch_stale:
+            self._set_watch(False)
         self.samples += 1
         self.last_k = k
         self.last_sample_wall = time.monotonic()
@@ -592,6 +607,8 @@ class SampleNode(Node):
         silent = time.monotonic() - self.last_sample_wall
         periods = int(silent / self.sample_clock.dt)
         if periods >= self.timeout_periods:
+            if not self._watch_stale:
+                self._set_watch(True)
             k = self.last_k + periods
             self.publish_voltage(k, self.fail_safe)
             self.fail_safe_samples += 1

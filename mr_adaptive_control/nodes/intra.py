@@ -162,8 +162,11 @@ class LocalPublisher:
         """Send CDR ``data`` (bytes) to local subscriptions, and to DDS if anyone else reads."""
         local = self._local
         if not local:
-            self.dds_writes += 1
-            self.dds.publish(data)
+            # a volatile topic's message reaches only readers matched now: none, no write
+            # (a DDS write costs 20-40 us; a graph has topics nobody reads, e.g. in bench)
+            if self.dds.get_subscription_count():
+                self.dds_writes += 1
+                self.dds.publish(data)
             return
         for sub in local:
             sub.push(data)
