@@ -95,6 +95,8 @@ def _update_costs(samples):
 
 def main(args):
     """Run the benchmarks, print one table, write JSON."""
+    if args.series is not None:
+        return _series(args)
     begin = time.monotonic()
     seconds = 3.0 if args.quick else 30.0
     results = {'cores': os.cpu_count(), 'simulated_seconds': seconds}
@@ -126,6 +128,23 @@ def main(args):
     results['graph'] = bench_graph.run(quick=args.quick, budget_s=budget)
     results['wall_s'] = time.monotonic() - begin
     print(f'whole run: {results["wall_s"]:.0f} s wall on {results["cores"]} cores')
+    with open(args.output, 'w') as handle:
+        json.dump(results, handle, indent=2)
+    print(f'written: {args.output}')
+    return 0
+
+
+def _series(args):
+    """``mrac bench --series N``: the four-process row N times (see bench_graph.series)."""
+    from mr_adaptive_control import bench_graph
+    if args.series < 1:
+        print('mrac bench: --series needs a count of at least 1')
+        return 2
+    try:
+        results = bench_graph.series(args.series, 2.0 if args.quick else 10.0)
+    except RuntimeError as exc:
+        print(f'mrac bench: {exc}')
+        return 2
     with open(args.output, 'w') as handle:
         json.dump(results, handle, indent=2)
     print(f'written: {args.output}')

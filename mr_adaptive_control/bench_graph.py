@@ -1002,3 +1002,46 @@ def main(argv=None):
 
 if __name__ == '__main__':
     raise SystemExit(main())
+
+
+# -- the four-process row, repeated -------------------------------------------------------------
+def series(runs, seconds=10.0, out=print):
+    """
+    Repeat the 1 kHz four-process row ``runs`` times, each after its plain-rclpy floor.
+
+    On a virtual machine one row says little: the host's steal changes from minute to minute
+    and decides the tail. This prints every pair with its steal, then how many rows of each
+    met the goal. Returns {'runs': [{'floor': row, 'graph': row}, ...], 'met': {...}}.
+    """
+    prefix = install_prefix()
+    if prefix is None:
+        raise RuntimeError('not built: run `make build` first')
+    priority = rt_priority()
+    work = tempfile.mkdtemp(prefix='mrac-series-')
+    _quiet(['plant'] + list(CONTROLLERS))
+    pairs = []
+    out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s adaptive '
+        f'graph as four processes) at 1 kHz, {os.cpu_count()} cores')
+    out('| run | row | host steal | latency p50 / p99 / max (ms) | late | goal |')
+    out('|---|---|---|---|---|---|')
+    try:
+        for i in range(runs):
+            pair = {}
+            with scheduling(priority):
+                pair['floor'] = pipeline_floor(seconds, RATE_HZ, processes=True,
+                                               priority=priority)
+            with scheduling(priority):
+                pair['graph'] = real_time_processes(seconds, prefix, RATE_HZ, priority, work)
+            for name, row in pair.items():
+                row['goal_met'] = meets(row, 'processes')
+                out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '
+                    f'{row["p50_ms"]:.3f} / {row["p99_ms"]:.3f} / {row["max_ms"]:.2f} | '
+                    f'{100 * row["late_share"]:.2f} % | '
+                    f'{"met" if row["goal_met"] else "missed"} |')
+            pairs.append(pair)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    met = {name: sum(p[name]['goal_met'] for p in pairs) for name in ('floor', 'graph')}
+    out(f'goal (p99 < {GOALS["processes"][0]:g} ms, < {100 * GOALS["processes"][1]:g} % late) '
+        f'met: graph {met["graph"]} of {runs}, plain-rclpy floor {met["floor"]} of {runs}')
+    return {'runs': pairs, 'met': met, 'seconds': seconds, 'cores': os.cpu_count()}

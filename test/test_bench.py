@@ -31,3 +31,25 @@ def test_real_time_row_prints_steal_and_the_goal_verdict():
     row['late_share'] = 0.02
     table.row('rt2', 'four processes', 'SCHED_FIFO 50', 10.0, row, layout='processes')
     assert 'missed' in lines[-1] and results['rt2']['goal_met'] is False
+
+
+def test_series_command_runs_the_four_process_row_and_writes_every_run(
+        install_prefix, ros_env, tmp_path):
+    import json
+    import subprocess
+    import sys
+    out = tmp_path / 'series.json'
+    proc = subprocess.run([sys.executable, '-m', 'mr_adaptive_control', 'bench', '--series',
+                           '1', '--quick', '--output', str(out)], env=ros_env,
+                          capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    results = json.loads(out.read_text())
+    (pair,) = results['runs']
+    for row in pair.values():
+        assert row['samples'] > 1000 and row['missing'] == 0
+        assert 0 <= row['host_steal_share'] <= 1 and isinstance(row['goal_met'], bool)
+    assert 'met: graph' in proc.stdout
+    bad = subprocess.run([sys.executable, '-m', 'mr_adaptive_control', 'bench', '--series',
+                          '0'], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stdout.strip().splitlines() == [
+        'mrac bench: --series needs a count of at least 1'] and not bad.stderr
