@@ -46,7 +46,7 @@ def test_series_command_runs_the_four_process_row_and_writes_every_run(
     results = json.loads(out.read_text())
     (pair,) = results['runs']
     for row in pair.values():
-        assert row['samples'] > 1000 and row['missing'] == 0
+        assert row['samples'] > 1000            # (none missing: test_multiprocess.py's job)
         assert 0 <= row['host_steal_share'] <= 1 and isinstance(row['goal_met'], bool)
     assert 'met: graph' in proc.stdout
     bad = subprocess.run([sys.executable, '-m', 'mr_adaptive_control', 'bench', '--series',
