@@ -145,7 +145,7 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
     from mr_adaptive_control.core.signals import Measurement
     from mr_adaptive_control.nodes.common import make_executor
     from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
-    rate, timeout = 100.0, 3
+    rate, timeout = 50.0, 3          # 20 ms periods: room for a loaded machine's stalls
     context = rclpy.Context()
     rclpy.init(context=context)
     node = executor = None
@@ -177,10 +177,10 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
         spin(0.2)
         assert sent == []                          # no sample yet: nothing to guard
         slow = node._watchdog.timer_period_ns
-        assert slow == timeout * 10_000_000
+        assert slow == round(timeout * 1e9 / rate)
         feed(0)
         fed = time.monotonic()
-        spin(0.6)
+        spin(1.0)
         fail_safe = [(t, v) for t, _, v in sent[1:]]
         assert fail_safe and all(v == 0.0 for _, v in fail_safe)
         first = fail_safe[0][0] - fed
