@@ -21,8 +21,9 @@ publishes the result stamped with the sample's own t_k.
   published voltage is always clipped into [0, v_max] (NaN -> fail-safe). While samples come
   the watchdog looks every ``timeout_periods`` periods, so it speaks 1 to 2 timeouts after
   the last sample; once it has spoken, every period until a sample comes. (A check every
-  period cost the inverse controller a quarter of its CPU in wake-ups at 1 kHz; the plant
-  applies its own fail-safe after exactly ``timeout_periods`` periods without a voltage.)
+  period cost the inverse controller about a fifth of its CPU in wake-ups at 1 kHz, 35-39 %
+  of a core against 27-30 % without; the plant applies its own fail-safe after exactly
+  ``timeout_periods`` periods without a voltage.)
 - Parameters: every value is checked when declared and when set (``Param.check`` plus a dry
   run of the node's core-object builder), so a bad value is refused with the core's
   ``ConfigError`` message naming the parameter and the rule. ``main`` prints one line and
