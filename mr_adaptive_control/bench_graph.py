@@ -477,9 +477,10 @@ def _late_share(before, after):
     return late / total if total else float('nan')
 
 
-def _real_time_params(rate, seconds):
+def _real_time_params(rate, seconds, reliability='reliable'):
     """Plant parameters of a real-time row: room in the plant's arrays for the whole row."""
-    return dict(SCENARIO, rate_hz=rate, duration=seconds + SETTLE_S + 30.0)
+    return dict(SCENARIO, rate_hz=rate, duration=seconds + SETTLE_S + 30.0,
+                sample_reliability=reliability)
 
 
 def real_time_composed(seconds, rate=RATE_HZ):
@@ -513,17 +514,22 @@ def installed_env(prefix, priority=None):
     return env
 
 
-def real_time_processes(seconds, prefix, rate=RATE_HZ, priority=None, log_dir=None):
-    """Plant in this process, the three controllers as installed executables, at ``rate``."""
+def real_time_processes(seconds, prefix, rate=RATE_HZ, priority=None, log_dir=None,
+                        reliability='reliable'):
+    """
+    Plant in this process, the three controllers as installed executables, at ``rate``.
+
+    ``reliability``: every node's ``sample_reliability``.
+    """
     from mr_adaptive_control import topics as T
     from mr_adaptive_control.harness import Graph, Processes
     env = installed_env(prefix, priority)
-    params = dict(SCENARIO, rate_hz=rate, lockstep=False)
+    params = dict(SCENARIO, rate_hz=rate, lockstep=False, sample_reliability=reliability)
     need = {T.STRUCTURE_STATE.name: 3, T.DAMPER_FORCE.name: 2,
             T.GROUND_ACCELERATION.name: 1, T.APPLIED_VOLTAGE.name: 1}
     with Processes(prefix=prefix, env=env, grace=3.0, log_dir=log_dir) as procs, \
-            Graph(['plant'], params=_real_time_params(rate, seconds), lockstep=False,
-                  collect=[]) as graph:
+            Graph(['plant'], params=_real_time_params(rate, seconds, reliability),
+                  lockstep=False, collect=[]) as graph:
         for exe in CONTROLLERS:
             procs.start(exe, params=params)
         plant = graph.plant
@@ -902,22 +908,29 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
             graph['wall_s'] = time.monotonic() - began
             table.row(gkey, f'{tag}, adaptive graph, {label}', policy, seconds, graph,
                       floor, layout)
-    if not priority:
-        return
-    label = '1 kHz, adaptive graph, four processes, without SCHED_FIFO (comparison)'
-    key = 'real_time_processes_1khz_no_fifo'
-    if prefix is None:
-        table.skip(key, label, no_build)
-    elif not budget.allows(d['other'] + 10.0, reserve):
-        table.skip(key, label, f'the 5-minute budget ({budget.left():.0f} s left)')
-    else:
+    comparisons = [('1 kHz, adaptive graph, four processes, sample_reliability: best_effort '
+                    '(comparison)', 'real_time_processes_1khz_best_effort', priority,
+                    'best_effort')]
+    if priority:
+        comparisons.append(('1 kHz, adaptive graph, four processes, without SCHED_FIFO '
+                            '(comparison)', 'real_time_processes_1khz_no_fifo', None,
+                            'reliable'))
+    for label, key, prio, reliability in comparisons:
+        if prefix is None:
+            table.skip(key, label, no_build)
+            continue
+        if not budget.allows(d['other'] + 10.0, reserve):
+            table.skip(key, label, f'the 5-minute budget ({budget.left():.0f} s left)')
+            continue
         try:
-            graph = real_time_processes(d['other'], prefix, RATE_HZ, None, work)
+            with scheduling(prio) as policy:
+                graph = real_time_processes(d['other'], prefix, RATE_HZ, prio, work,
+                                            reliability)
         except RuntimeError as exc:
             table.skip(key, label, str(exc))
         else:
             floor = results.get('floor_pipeline_processes_1khz')
-            table.row(key, label, 'SCHED_OTHER', d['other'], graph, floor, 'processes')
+            table.row(key, label, policy, d['other'], graph, floor, 'processes')
 
 
 def _summary(out, results):
@@ -1009,9 +1022,11 @@ def series(runs, seconds=10.0, out=print):
     """
     Repeat the 1 kHz four-process row ``runs`` times, each after its plain-rclpy floor.
 
-    On a virtual machine one row says little: the host's steal changes from minute to minute
-    and decides the tail. This prints every pair with its steal, then how many rows of each
-    met the goal. Returns {'runs': [{'floor': row, 'graph': row}, ...], 'met': {...}}.
+    Each run measures the floor, the graph and the graph with ``sample_reliability:
+    best_effort``, back to back. On a virtual machine one row says little: the host's steal
+    changes from minute to minute and decides the tail. This prints every row with its
+    steal, then how many rows of each kind met the goal. Returns {'runs': [{'floor': row,
+    'graph': row, 'graph, best_effort': row}, ...], 'met': {kind: count}}.
     """
     prefix = install_prefix()
     if prefix is None:
@@ -1021,7 +1036,7 @@ def series(runs, seconds=10.0, out=print):
     _quiet(['plant'] + list(CONTROLLERS))
     pairs = []
     out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s adaptive '
-        f'graph as four processes) at 1 kHz, {os.cpu_count()} cores')
+        f'graph as four processes, reliable and best-effort) at 1 kHz, {os.cpu_count()} cores')
     out('| run | row | host steal | latency p50 / p99 / max (ms) | late | goal |')
     out('|---|---|---|---|---|---|')
     try:
@@ -1032,6 +1047,9 @@ def series(runs, seconds=10.0, out=print):
                                                priority=priority)
             with scheduling(priority):
                 pair['graph'] = real_time_processes(seconds, prefix, RATE_HZ, priority, work)
+            with scheduling(priority):
+                pair['graph, best_effort'] = real_time_processes(
+                    seconds, prefix, RATE_HZ, priority, work, 'best_effort')
             for name, row in pair.items():
                 row['goal_met'] = meets(row, 'processes')
                 out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '
@@ -1041,7 +1059,7 @@ def series(runs, seconds=10.0, out=print):
             pairs.append(pair)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    met = {name: sum(p[name]['goal_met'] for p in pairs) for name in ('floor', 'graph')}
+    met = {name: sum(p[name]['goal_met'] for p in pairs) for name in pairs[0]}
     out(f'goal (p99 < {GOALS["processes"][0]:g} ms, < {100 * GOALS["processes"][1]:g} % late) '
-        f'met: graph {met["graph"]} of {runs}, plain-rclpy floor {met["floor"]} of {runs}')
+        f'met: ' + ', '.join(f'{name} {count} of {runs}' for name, count in met.items()))
     return {'runs': pairs, 'met': met, 'seconds': seconds, 'cores': os.cpu_count()}

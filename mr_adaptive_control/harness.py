@@ -641,7 +641,8 @@ class Probe:
     A test-side node in its own context: records and publishes contract topics.
 
     For multi-process tests: ``topics`` (contract names) are subscribed with the contract's
-    QoS and every message is kept with its arrival time (``time.monotonic_ns``);
+    QoS (``reliability``: the graph's ``sample_reliability``, for its data topics) and every
+    message is kept with its arrival time (``time.monotonic_ns``);
     ``publish`` (contract names) get publishers, e.g. to feed a controller process or to
     inject a bad sample. Nothing spins by itself: call :meth:`spin` / :meth:`spin_until`.
     ``domain_id`` defaults to ROS_DOMAIN_ID; ``namespace`` applies to every topic.
@@ -653,7 +654,8 @@ class Probe:
     """
 
     def __init__(self, topics=(), publish=(), domain_id=None, namespace=None, name='probe',
-                 depth=None, raw=False):
+                 depth=None, raw=False, reliability='reliable'):
+        self.reliability = reliability
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -675,7 +677,8 @@ class Probe:
             for topic_name in publish:
                 topic = T.BY_NAME[topic_name]
                 self.publishers[topic_name] = self.node.create_publisher(
-                    T.message_class(topic), T.node_name_of(topic), topic.qos)
+                    T.message_class(topic), T.node_name_of(topic),
+                    T.sample_qos(topic, reliability))
             self.executor = make_executor(self.context)
             self.executor.add_node(self.node)
         except BaseException:
@@ -685,7 +688,7 @@ class Probe:
     def _subscribe(self, topic, depth, raw):
         rows = self.records.setdefault(topic.name, [])
         now = time.monotonic_ns
-        qos = topic.qos
+        qos = T.sample_qos(topic, self.reliability)
         if depth:
             qos = QoSProfile(history=qos.history, depth=max(int(depth), qos.depth),
                              reliability=qos.reliability, durability=qos.durability)

@@ -37,6 +37,16 @@ from mr_adaptive_control.core.validation import ConfigError
 SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: The data topics with best-effort delivery, for real time only (the shared parameter
+#: ``sample_reliability``): a late sample is held there anyway, so a retransmission is only
+#: load; a reliable DDS writer also wakes its event thread for each sample. Lockstep refuses
+#: it (a lost sample would stall the graph). A reliable reader does not match a best-effort
+#: writer, so a recorder of such a graph needs the same setting.
+SAMPLE_QOS_BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                                    reliability=ReliabilityPolicy.BEST_EFFORT,
+                                    durability=DurabilityPolicy.VOLATILE)
+#: Values of ``sample_reliability``.
+RELIABILITIES = ('reliable', 'best_effort')
 #: /diagnostics as ROS tools expect it: reliable, volatile, small queue.
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
@@ -45,6 +55,16 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+
+
+def sample_qos(topic, reliability='reliable'):
+    """Return the QoS of ``topic`` under ``sample_reliability``: only data topics change."""
+    if reliability not in RELIABILITIES:
+        raise ConfigError(f'sample_reliability must be one of {", ".join(RELIABILITIES)}, '
+                          f'got {reliability!r}')
+    if reliability == 'best_effort' and topic.qos is SAMPLE_QOS:
+        return SAMPLE_QOS_BEST_EFFORT
+    return topic.qos
 
 
 @dataclass(frozen=True)

@@ -124,12 +124,15 @@ BAD = {
     'unknown damper model': ('/**:\n  ros__parameters:\n    damper.model: magic\n',
                              'damper.model'),
     'malformed yaml': ('/**:\n  ros__parameters:\n    v_max: [1.0\n  bad: : :\n', 'bad.yaml'),
+    'best effort in lockstep': ('/**:\n  ros__parameters:\n    lockstep: true\n'
+                                '    sample_reliability: best_effort\n', 'sample_reliability'),
 }
 V_MAX_EXES = ('plant', 'damper_identifier', 'inverse_controller', 'lqg_controller',
               'constant_voltage', 'graph')
 BAD_CASES = ([(exe, 'negative v_max') for exe in V_MAX_EXES]
              + [('reference_controller', 'negative rate')]
              + [(exe, 'unknown damper model') for exe in ('plant', 'graph')]
+             + [(exe, 'best effort in lockstep') for exe in ('plant', 'inverse_controller')]
              + [(exe, 'malformed yaml') for exe in CASES])
 
 

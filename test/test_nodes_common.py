@@ -196,3 +196,37 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
         if node is not None:
             node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def test_best_effort_applies_to_the_data_topics_only_and_is_refused_in_lockstep():
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.qos import ReliabilityPolicy
+    from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = None
+
+    def make(**values):
+        return ConstantVoltageNode(context=context, use_global_arguments=False,
+                                   parameter_overrides=[Parameter(k, value=v)
+                                                        for k, v in values.items()])
+    try:
+        node = make(sample_reliability='best_effort')
+        best_effort = ReliabilityPolicy.BEST_EFFORT
+        assert all(sub.qos_profile.reliability == best_effort for sub in node._subs)
+        voltage = getattr(node.voltage_pub, 'dds', node.voltage_pub)
+        assert voltage.qos_profile.reliability == best_effort
+        assert node.diag.pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        assert not node.set_parameters(
+            [Parameter('sample_reliability', value='reliable')])[0].successful   # read-only
+        node.destroy_node()
+        node = None
+        with pytest.raises(ConfigError, match='sample_reliability: best_effort needs lockstep'):
+            make(sample_reliability='best_effort', lockstep=True)
+        with pytest.raises(ConfigError, match="one of reliable, best_effort, got 'maybe'"):
+            make(sample_reliability='maybe')
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.shutdown(context=context)

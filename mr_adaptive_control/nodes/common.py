@@ -231,7 +231,24 @@ def shared_table():
               0.01, 3600.0),
         Param('intra_process', True, 'deliver contract topics between nodes composed in one '
               'process directly, writing to DDS only for readers elsewhere (nodes/intra.py)'),
+        Param('sample_reliability', 'reliable', 'QoS reliability of the sample-rate data '
+              'topics: reliable (no sample lost; lockstep needs it) or best_effort (real time '
+              'only: nothing retransmitted, less work per sample; a recorder needs the same)',
+              check=_reliability_check, read_only=True),
     ]
+
+
+def _reliability_check(name, value):
+    """One of reliable, best_effort."""
+    if value not in T.RELIABILITIES:
+        raise ConfigError(f'{name} must be one of {", ".join(T.RELIABILITIES)}, got {value!r}')
+
+
+def check_time_mode(values):
+    """Raise ConfigError if ``values`` ask for best-effort samples in lockstep."""
+    if values['lockstep'] and values['sample_reliability'] == 'best_effort':
+        raise ConfigError('sample_reliability: best_effort needs lockstep false (lockstep '
+                          'waits for every sample, so a lost one would stall the graph)')
 
 
 def _rate_check(name, value):
@@ -464,6 +481,7 @@ class SampleNode(Node):
         super().__init__(name, **kwargs)
         table = shared_table() + list(self.TABLE)
         self.params = declare_table(self, table)
+        check_time_mode(self.params)
         self.core = self.build(self.params)
         self.guard = ParameterGuard(self, table, self.params, self.build, self._rebuild)
         self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
@@ -529,11 +547,16 @@ class SampleNode(Node):
             put(name, ns, value)
 
         self._subs.append(intra.subscribe(self, T.message_class(topic), T.node_name_of(topic),
-                                          callback, topic.qos))
+                                          callback, self.qos(topic)))
+
+    def qos(self, topic):
+        """Return the QoS of ``topic`` under this node's ``sample_reliability``."""
+        return T.sample_qos(topic, self.params['sample_reliability'])
 
     def publisher_for(self, topic):
         """Create a publisher of a contract topic under the node's namespace."""
-        return intra.publisher(self, T.message_class(topic), T.node_name_of(topic), topic.qos)
+        return intra.publisher(self, T.message_class(topic), T.node_name_of(topic),
+                               self.qos(topic))
 
     def _watch_period(self, stale):
         """Watchdog period (s): every period once stale, else every ``timeout_periods``."""

@@ -38,9 +38,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import builders, intra
-from mr_adaptive_control.nodes.common import declare_table, Diagnostics, ERROR, OK
-from mr_adaptive_control.nodes.common import main_for
-from mr_adaptive_control.nodes.common import Param, ParameterGuard, shared_table, WARN
+from mr_adaptive_control.nodes.common import check_time_mode, declare_table, Diagnostics
+from mr_adaptive_control.nodes.common import ERROR, main_for, OK, Param, ParameterGuard
+from mr_adaptive_control.nodes.common import shared_table, WARN
 
 #: Parameters of the node's ROS behaviour (the physical plant's are in ``builders``).
 NODE_TABLE = [
@@ -56,6 +56,7 @@ class PlantNode(Node):
         super().__init__(name, **kwargs)
         table = shared_table() + builders.plant_table() + NODE_TABLE
         self.params = declare_table(self, table)
+        check_time_mode(self.params)
         self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
         self.plant = self._build(self.params)
         self.guard = ParameterGuard(self, table, self.params, self._build, self._changed)
@@ -64,8 +65,10 @@ class PlantNode(Node):
         duration = self.params['duration']
         self.steps = int(math.floor(duration / self.sample_clock.dt + 1e-9)) if duration else 0
         self.diag = Diagnostics(self, self.params['diagnostics_period'], self.counters)
+        reliability = self.params['sample_reliability']
         self.pubs = {topic.name: intra.publisher(self, T.message_class(topic),
-                                                 T.node_name_of(topic), topic.qos)
+                                                 T.node_name_of(topic),
+                                                 T.sample_qos(topic, reliability))
                      for topic in T.MEASUREMENT_TOPICS}
         self._sensor_pubs = tuple(self.pubs[topic.name] for topic in T.MEASUREMENT_TOPICS)
         self._encoder = T.MeasurementEncoder(self.plant.structure.n)
@@ -75,7 +78,7 @@ class PlantNode(Node):
         self._decode_voltage = T.JointStateDecoder().decode
         self.voltage_sub = intra.subscribe(self, T.message_class(T.VOLTAGE),
                                            T.node_name_of(T.VOLTAGE), self._on_voltage,
-                                           T.VOLTAGE.qos)
+                                           T.sample_qos(T.VOLTAGE, reliability))
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.started = False
         self.finished = False

@@ -111,6 +111,11 @@ class RecorderNode(Node):
         depth = declare('queue_depth', DEFAULT_QUEUE_DEPTH).value
         scenario = declare('scenario', 'record').value
         params_json = declare('run_parameters', '{}').value
+        self._reliability = declare('sample_reliability', 'reliable').value
+        if self._reliability not in contract.RELIABILITIES:
+            raise RecorderError(f'sample_reliability must be one of '
+                                f'{", ".join(contract.RELIABILITIES)}, '
+                                f'got {self._reliability!r}')
         self.writer = None
         out = out or p_out or default_bag_name(scenario)
         names = list(topics) if topics else [t for t in p_topics if t]
@@ -140,14 +145,15 @@ class RecorderNode(Node):
 
     def _select(self, names):
         """Return ``(name, type, qos)`` for each requested topic (default: the contract)."""
+        qos = self._contract_qos
         if not names:
-            return [(_relative(t), t.type, t.qos, [t.qos]) for t in contract.CONTRACT]
+            return [(_relative(t), t.type, qos(t), [qos(t)]) for t in contract.CONTRACT]
         chosen = []
         graph = None
         for name in names:
             topic = _contract_topic(name)
             if topic is not None:
-                chosen.append((_relative(topic), topic.type, topic.qos, [topic.qos]))
+                chosen.append((_relative(topic), topic.type, qos(topic), [qos(topic)]))
                 continue
             if graph is None:
                 graph = dict(self._wait_for_graph(names))
@@ -157,6 +163,10 @@ class RecorderNode(Node):
             offers = [info.qos_profile for info in self.get_publishers_info_by_topic(name)]
             chosen.append((name, types[0], _compatible_qos(offers), offers))
         return chosen
+
+    def _contract_qos(self, topic):
+        """Return the QoS the graph offers on contract ``topic`` (``sample_reliability``)."""
+        return contract.sample_qos(topic, self._reliability)
 
     def _wait_for_graph(self, names, timeout=5.0):
         """Return the graph's topic names and types, waiting up to ``timeout`` for ``names``."""
