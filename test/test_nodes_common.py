@@ -69,52 +69,64 @@ def test_param_validation_names_the_parameter_and_rule():
     assert spec.descriptor().floating_point_range[0].to_value == 10.0
 
 
-@pytest.mark.ros
-def test_a_bad_set_is_refused_with_the_rule_and_a_nan_sample_fails_safe():
+@pytest.fixture
+def voltage_node():
+    """Return make(**parameters) -> a ConstantVoltageNode in this test's own context."""
     import rclpy
     from rclpy.parameter import Parameter
-    from mr_adaptive_control.core.signals import Measurement
-    import numpy as np
     from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = None
-    try:
+    made = []
+
+    def make(**values):
         node = ConstantVoltageNode(context=context, use_global_arguments=False,
-                                   parameter_overrides=[Parameter('lockstep', value=True)])
-        result = node.set_parameters([Parameter('rate_hz', value=3000.0)])[0]
-        assert not result.successful and 'rate_hz' in result.reason
-        result = node.set_parameters([Parameter('timeout_periods', value=0)])[0]
-        assert not result.successful
-        assert node.set_parameters([Parameter('voltage', value=1.5)])[0].successful
-        sent = []
-        node.publish_voltage = lambda k, v: sent.append((k, v))
-        meas = Measurement(t=0.0, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
-                           ground_acc=math.nan, force=0.0, stroke=0.0, stroke_rate=0.0,
-                           voltage=0.0)
-        for name, msg in T.measurement_messages(meas, T.ns_to_stamp(0)).items():
-            node.assembler.add(name, msg)
-        assert sent == [(0, 0.0)]
-        assert node.diag.level == ERROR and 'non-finite' in node.diag.reason
-        meas = Measurement(t=0.001, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
-                           ground_acc=0.0, force=0.0, stroke=0.0, stroke_rate=0.0,
-                           voltage=0.0)
-        for name, msg in T.measurement_messages(meas, T.ns_to_stamp(1_000_000)).items():
-            node.assembler.add(name, msg)
-        assert sent[-1] == (1, 1.5) and node.diag.level != ERROR   # recovered
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.shutdown(context=context)
+                                   parameter_overrides=[Parameter(k, value=v)
+                                                        for k, v in values.items()])
+        made.append(node)
+        return node
+    make.context = context
+    yield make
+    for node in made:
+        node.destroy_node()
+    rclpy.shutdown(context=context)
 
 
-def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate():
+def _feed(node, k, rate=1000.0, ground_acc=0.0):
+    """Hand sample k (all zeros but ``ground_acc``) to ``node``'s assembler."""
+    import numpy as np
+    from mr_adaptive_control.core.signals import Measurement
+    meas = Measurement(t=k / rate, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
+                       ground_acc=ground_acc, force=0.0, stroke=0.0, stroke_rate=0.0,
+                       voltage=0.0)
+    for name, msg in T.measurement_messages(
+            meas, T.ns_to_stamp(round(k * 1e9 / rate))).items():
+        node.assembler.add(name, msg)
+
+
+@pytest.mark.ros
+def test_a_bad_set_is_refused_with_the_rule_and_a_nan_sample_fails_safe(voltage_node):
+    from rclpy.parameter import Parameter
+    node = voltage_node(lockstep=True)
+    result = node.set_parameters([Parameter('rate_hz', value=3000.0)])[0]
+    assert not result.successful and 'rate_hz' in result.reason
+    result = node.set_parameters([Parameter('timeout_periods', value=0)])[0]
+    assert not result.successful
+    assert node.set_parameters([Parameter('voltage', value=1.5)])[0].successful
+    sent = []
+    node.publish_voltage = lambda k, v: sent.append((k, v))
+    _feed(node, 0, ground_acc=math.nan)
+    assert sent == [(0, 0.0)]
+    assert node.diag.level == ERROR and 'non-finite' in node.diag.reason
+    _feed(node, 1)
+    assert sent[-1] == (1, 1.5) and node.diag.level != ERROR   # recovered
+
+
+def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate(voltage_node):
     import time
     import rclpy
     from mr_adaptive_control.nodes.common import Diagnostics, DIAGNOSTICS_MIN_GAP_S, OK, WARN
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node('diag_rate', context=context)
+    node = rclpy.create_node('diag_rate', context=voltage_node.context)
     try:
         diag = Diagnostics(node, 10.0)
         sent = []
@@ -134,29 +146,16 @@ def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate():
         assert sent[-1] == (ERROR, 'stale input')
     finally:
         node.destroy_node()
-        rclpy.shutdown(context=context)
 
 
-def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a_sample():
+def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a_sample(
+        voltage_node):
     import time
-    import numpy as np
-    import rclpy
-    from rclpy.parameter import Parameter
-    from mr_adaptive_control.core.signals import Measurement
     from mr_adaptive_control.nodes.common import make_executor
-    from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
     rate, timeout = 50.0, 3          # 20 ms periods: room for a loaded machine's stalls
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = executor = None
-
-    def feed(k):
-        meas = Measurement(t=k / rate, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
-                           ground_acc=0.0, force=0.0, stroke=0.0, stroke_rate=0.0,
-                           voltage=0.0)
-        for name, msg in T.measurement_messages(
-                meas, T.ns_to_stamp(round(k * 1e9 / rate))).items():
-            node.assembler.add(name, msg)
+    node = voltage_node(rate_hz=rate, timeout_periods=timeout, voltage=1.0)
+    executor = make_executor(voltage_node.context)
+    executor.add_node(node)
 
     def spin(seconds):
         end = time.monotonic() + seconds
@@ -164,13 +163,6 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
             executor.spin_once(timeout_sec=0.01)
 
     try:
-        node = ConstantVoltageNode(context=context, use_global_arguments=False,
-                                   parameter_overrides=[
-                                       Parameter('rate_hz', value=rate),
-                                       Parameter('timeout_periods', value=timeout),
-                                       Parameter('voltage', value=1.0)])
-        executor = make_executor(context)
-        executor.add_node(node)
         sent = []
         publish = node.publish_voltage
         node.publish_voltage = lambda k, v: sent.append((time.monotonic(), k, publish(k, v)))
@@ -178,7 +170,7 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
         assert sent == []                          # no sample yet: nothing to guard
         slow = node._watchdog.timer_period_ns
         assert slow == round(timeout * 1e9 / rate)
-        feed(0)
+        _feed(node, 0, rate)
         fed = time.monotonic()
         spin(1.0)
         fail_safe = [(t, v) for t, _, v in sent[1:]]
@@ -188,45 +180,25 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
         span = fail_safe[-1][0] - fail_safe[0][0]
         assert len(fail_safe) >= 0.7 * span * rate, (len(fail_safe), span)   # every period
         assert node.diag.level == ERROR
-        feed(1)
+        _feed(node, 1, rate)
         assert node._watchdog.timer_period_ns == slow and sent[-1][2] == 1.0
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.shutdown(context=context)
+        executor.shutdown(timeout_sec=1.0)
 
 
-def test_best_effort_applies_to_the_data_topics_only_and_is_refused_in_lockstep():
-    import rclpy
+def test_best_effort_applies_to_the_data_topics_only_and_is_refused_in_lockstep(
+        voltage_node):
     from rclpy.parameter import Parameter
     from rclpy.qos import ReliabilityPolicy
-    from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = None
-
-    def make(**values):
-        return ConstantVoltageNode(context=context, use_global_arguments=False,
-                                   parameter_overrides=[Parameter(k, value=v)
-                                                        for k, v in values.items()])
-    try:
-        node = make(sample_reliability='best_effort')
-        best_effort = ReliabilityPolicy.BEST_EFFORT
-        assert all(sub.qos_profile.reliability == best_effort for sub in node._subs)
-        voltage = getattr(node.voltage_pub, 'dds', node.voltage_pub)
-        assert voltage.qos_profile.reliability == best_effort
-        assert node.diag.pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-        assert not node.set_parameters(
-            [Parameter('sample_reliability', value='reliable')])[0].successful   # read-only
-        node.destroy_node()
-        node = None
-        with pytest.raises(ConfigError, match='sample_reliability: best_effort needs lockstep'):
-            make(sample_reliability='best_effort', lockstep=True)
-        with pytest.raises(ConfigError, match="one of reliable, best_effort, got 'maybe'"):
-            make(sample_reliability='maybe')
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.shutdown(context=context)
+    node = voltage_node(sample_reliability='best_effort')
+    best_effort = ReliabilityPolicy.BEST_EFFORT
+    assert all(sub.qos_profile.reliability == best_effort for sub in node._subs)
+    voltage = getattr(node.voltage_pub, 'dds', node.voltage_pub)
+    assert voltage.qos_profile.reliability == best_effort
+    assert node.diag.pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert not node.set_parameters(
+        [Parameter('sample_reliability', value='reliable')])[0].successful   # read-only
+    with pytest.raises(ConfigError, match='sample_reliability: best_effort needs lockstep'):
+        voltage_node(sample_reliability='best_effort', lockstep=True)
+    with pytest.raises(ConfigError, match="one of reliable, best_effort, got 'maybe'"):
+        voltage_node(sample_reliability='maybe')
