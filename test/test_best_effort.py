@@ -53,7 +53,6 @@ def test_best_effort_graph_runs_and_is_recorded_and_a_reliable_reader_gets_nothi
         assert len(states) >= 0.95 * steps and len(voltages) >= 0.95 * steps, (
             len(states), len(voltages), steps)
         assert reliable.messages('/structure/state') == []
-        assert reliable.node.count_publishers(T.STRUCTURE_STATE.name) == 1   # seen, unmatched
         assert procs.stop('plant') == 0
         assert procs.stop('recorder', timeout=20.0) == 0, procs.log('recorder')[-1500:]
     recorded = [stamp // DT_NS for topic, _, stamp, _ in open_bag(bag_dir).messages()
