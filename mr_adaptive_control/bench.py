@@ -128,9 +128,14 @@ def main(args):
     results['graph'] = bench_graph.run(quick=args.quick, budget_s=budget)
     results['wall_s'] = time.monotonic() - begin
     print(f'whole run: {results["wall_s"]:.0f} s wall on {results["cores"]} cores')
-    with open(args.output, 'w') as handle:
+    return _write(results, args.output)
+
+
+def _write(results, path):
+    """Write ``results`` as JSON to ``path``, say so; return exit code 0."""
+    with open(path, 'w') as handle:
         json.dump(results, handle, indent=2)
-    print(f'written: {args.output}')
+    print(f'written: {path}')
     return 0
 
 
@@ -145,7 +150,4 @@ def _series(args):
     except RuntimeError as exc:
         print(f'mrac bench: {exc}')
         return 2
-    with open(args.output, 'w') as handle:
-        json.dump(results, handle, indent=2)
-    print(f'written: {args.output}')
-    return 0
+    return _write(results, args.output)

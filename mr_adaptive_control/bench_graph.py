@@ -1006,17 +1006,6 @@ def _recorder_rows(out, results, d, prefix, work, budget, priority):
         f'{bag["payload_bytes_per_simulated_s"]:.0f} B/s) |')
 
 
-def main(argv=None):
-    """Run the graph benchmark alone: ``python -m mr_adaptive_control.bench_graph [--quick]``."""
-    argv = sys.argv[1:] if argv is None else argv
-    run(quick='--quick' in argv)
-    return 0
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
-
-
 # -- the four-process row, repeated -------------------------------------------------------------
 def series(runs, seconds=10.0, out=print):
     """
@@ -1034,32 +1023,40 @@ def series(runs, seconds=10.0, out=print):
     priority = rt_priority()
     work = tempfile.mkdtemp(prefix='mrac-series-')
     _quiet(['plant'] + list(CONTROLLERS))
-    pairs = []
+    measured = []
     out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s adaptive '
         f'graph as four processes, reliable and best-effort) at 1 kHz, {os.cpu_count()} cores')
     out('| run | row | host steal | latency p50 / p99 / max (ms) | late | goal |')
     out('|---|---|---|---|---|---|')
     try:
         for i in range(runs):
-            pair = {}
             with scheduling(priority):
-                pair['floor'] = pipeline_floor(seconds, RATE_HZ, processes=True,
-                                               priority=priority)
-            with scheduling(priority):
-                pair['graph'] = real_time_processes(seconds, prefix, RATE_HZ, priority, work)
-            with scheduling(priority):
-                pair['graph, best_effort'] = real_time_processes(
-                    seconds, prefix, RATE_HZ, priority, work, 'best_effort')
-            for name, row in pair.items():
+                rows = {'floor': pipeline_floor(seconds, RATE_HZ, processes=True,
+                                                priority=priority),
+                        'graph': real_time_processes(seconds, prefix, RATE_HZ, priority, work),
+                        'graph, best_effort': real_time_processes(
+                            seconds, prefix, RATE_HZ, priority, work, 'best_effort')}
+            for name, row in rows.items():
                 row['goal_met'] = meets(row, 'processes')
                 out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '
                     f'{row["p50_ms"]:.3f} / {row["p99_ms"]:.3f} / {row["max_ms"]:.2f} | '
                     f'{100 * row["late_share"]:.2f} % | '
                     f'{"met" if row["goal_met"] else "missed"} |')
-            pairs.append(pair)
+            measured.append(rows)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    met = {name: sum(p[name]['goal_met'] for p in pairs) for name in pairs[0]}
+    met = {name: sum(rows[name]['goal_met'] for rows in measured) for name in measured[0]}
     out(f'goal (p99 < {GOALS["processes"][0]:g} ms, < {100 * GOALS["processes"][1]:g} % late) '
         f'met: ' + ', '.join(f'{name} {count} of {runs}' for name, count in met.items()))
-    return {'runs': pairs, 'met': met, 'seconds': seconds, 'cores': os.cpu_count()}
+    return {'runs': measured, 'met': met, 'seconds': seconds, 'cores': os.cpu_count()}
+
+
+def main(argv=None):
+    """Run the graph benchmark alone: ``python -m mr_adaptive_control.bench_graph [--quick]``."""
+    argv = sys.argv[1:] if argv is None else argv
+    run(quick='--quick' in argv)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -440,8 +440,8 @@ def build_parser():
     bench.add_argument('--output', default='bench-results.json')
     bench.add_argument('--quick', action='store_true', help='shorter runs (for a smoke test)')
     bench.add_argument('--series', type=int, metavar='N',
-                       help='only the 1 kHz four-process row and its floor, N times each, '
-                            'with the host steal of every run')
+                       help='only the 1 kHz four-process rows (floor, graph, best-effort '
+                            'graph), N times each, with the host steal of every row')
     bench.set_defaults(func=cmd_bench)
     from mr_adaptive_control.bag import commands as bag_commands
     bag_commands.register(sub)

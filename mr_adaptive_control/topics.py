@@ -42,9 +42,9 @@ SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
 #: load; a reliable DDS writer also wakes its event thread for each sample. Lockstep refuses
 #: it (a lost sample would stall the graph). A reliable reader does not match a best-effort
 #: writer, so a recorder of such a graph needs the same setting.
-SAMPLE_QOS_BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+SAMPLE_QOS_BEST_EFFORT = QoSProfile(history=SAMPLE_QOS.history, depth=SAMPLE_QOS.depth,
                                     reliability=ReliabilityPolicy.BEST_EFFORT,
-                                    durability=DurabilityPolicy.VOLATILE)
+                                    durability=SAMPLE_QOS.durability)
 #: Values of ``sample_reliability``.
 RELIABILITIES = ('reliable', 'best_effort')
 #: /diagnostics as ROS tools expect it: reliable, volatile, small queue.
@@ -57,11 +57,16 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        durability=DurabilityPolicy.VOLATILE)
 
 
+def check_reliability(reliability, name='sample_reliability'):
+    """Raise ConfigError unless ``reliability`` is one of :data:`RELIABILITIES`."""
+    if reliability not in RELIABILITIES:
+        raise ConfigError(f'{name} must be one of {", ".join(RELIABILITIES)}, '
+                          f'got {reliability!r}')
+
+
 def sample_qos(topic, reliability='reliable'):
     """Return the QoS of ``topic`` under ``sample_reliability``: only data topics change."""
-    if reliability not in RELIABILITIES:
-        raise ConfigError(f'sample_reliability must be one of {", ".join(RELIABILITIES)}, '
-                          f'got {reliability!r}')
+    check_reliability(reliability)
     if reliability == 'best_effort' and topic.qos is SAMPLE_QOS:
         return SAMPLE_QOS_BEST_EFFORT
     return topic.qos

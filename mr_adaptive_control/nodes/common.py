@@ -240,8 +240,7 @@ def shared_table():
 
 def _reliability_check(name, value):
     """One of reliable, best_effort."""
-    if value not in T.RELIABILITIES:
-        raise ConfigError(f'{name} must be one of {", ".join(T.RELIABILITIES)}, got {value!r}')
+    T.check_reliability(value, name)
 
 
 def check_time_mode(values):

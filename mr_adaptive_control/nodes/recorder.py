@@ -36,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from mr_adaptive_control import __version__
 from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
+from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes import intra
 
 DEFAULT_QUEUE_DEPTH = 0
@@ -112,10 +113,10 @@ class RecorderNode(Node):
         scenario = declare('scenario', 'record').value
         params_json = declare('run_parameters', '{}').value
         self._reliability = declare('sample_reliability', 'reliable').value
-        if self._reliability not in contract.RELIABILITIES:
-            raise RecorderError(f'sample_reliability must be one of '
-                                f'{", ".join(contract.RELIABILITIES)}, '
-                                f'got {self._reliability!r}')
+        try:
+            contract.check_reliability(self._reliability)
+        except ConfigError as exc:
+            raise RecorderError(str(exc)) from None
         self.writer = None
         out = out or p_out or default_bag_name(scenario)
         names = list(topics) if topics else [t for t in p_topics if t]
