@@ -54,6 +54,10 @@ SCENARIO = {'excitation.time_scale': 5.0, 'control_start': 0.2}
 CONTROLLERS = ('damper_identifier', 'reference_controller', 'inverse_controller')
 #: (p99 latency ms, late share) goals of the issue.
 GOALS = {'composed': (0.5, 0.001), 'processes': (1.0, 0.01)}
+#: The four-process graph's transport variants besides the default: row name ->
+#: (sample_reliability, sensor_bundle). ``make bench`` and ``--series`` measure each.
+VARIANTS = {'best_effort': ('best_effort', False), 'sensor_bundle': ('reliable', True),
+            'sensor_bundle + best_effort': ('best_effort', True)}
 DEFAULT_PRIORITY = 50
 #: Recorder stages: total messages/s across the contract's data topics.
 RECORDER_RATES = (10000, 20000, 40000)
@@ -477,10 +481,10 @@ def _late_share(before, after):
     return late / total if total else float('nan')
 
 
-def _real_time_params(rate, seconds, reliability='reliable'):
+def _real_time_params(rate, seconds, reliability='reliable', bundle=False):
     """Plant parameters of a real-time row: room in the plant's arrays for the whole row."""
     return dict(SCENARIO, rate_hz=rate, duration=seconds + SETTLE_S + 30.0,
-                sample_reliability=reliability)
+                sample_reliability=reliability, sensor_bundle=bundle)
 
 
 def real_time_composed(seconds, rate=RATE_HZ):
@@ -515,20 +519,22 @@ def installed_env(prefix, priority=None):
 
 
 def real_time_processes(seconds, prefix, rate=RATE_HZ, priority=None, log_dir=None,
-                        reliability='reliable'):
+                        reliability='reliable', bundle=False):
     """
     Plant in this process, the three controllers as installed executables, at ``rate``.
 
-    ``reliability``: every node's ``sample_reliability``.
+    ``reliability``: every node's ``sample_reliability``; ``bundle``: their ``sensor_bundle``.
     """
     from mr_adaptive_control import topics as T
     from mr_adaptive_control.harness import Graph, Processes
     env = installed_env(prefix, priority)
-    params = dict(SCENARIO, rate_hz=rate, lockstep=False, sample_reliability=reliability)
-    need = {T.STRUCTURE_STATE.name: 3, T.DAMPER_FORCE.name: 2,
-            T.GROUND_ACCELERATION.name: 1, T.APPLIED_VOLTAGE.name: 1}
+    params = dict(SCENARIO, rate_hz=rate, lockstep=False, sample_reliability=reliability,
+                  sensor_bundle=bundle)
+    need = ({T.STRUCTURE_MEASUREMENT.name: 3} if bundle else
+            {T.STRUCTURE_STATE.name: 3, T.DAMPER_FORCE.name: 2,
+             T.GROUND_ACCELERATION.name: 1, T.APPLIED_VOLTAGE.name: 1})
     with Processes(prefix=prefix, env=env, grace=3.0, log_dir=log_dir) as procs, \
-            Graph(['plant'], params=_real_time_params(rate, seconds, reliability),
+            Graph(['plant'], params=_real_time_params(rate, seconds, reliability, bundle),
                   lockstep=False, collect=[]) as graph:
         for exe in CONTROLLERS:
             procs.start(exe, params=params)
@@ -568,7 +574,7 @@ def _payloads(namespace=''):
              T.LQG_STATE.name: (4, 0)}
     out = []
     for topic in T.CONTRACT:
-        if topic in (T.DIAGNOSTICS, T.CLOCK):
+        if topic in (T.DIAGNOSTICS, T.CLOCK, T.STRUCTURE_MEASUREMENT):   # no bundle by default
             continue
         msg = T.message_class(topic)()
         if topic.name in sizes:
@@ -908,14 +914,14 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
             graph['wall_s'] = time.monotonic() - began
             table.row(gkey, f'{tag}, adaptive graph, {label}', policy, seconds, graph,
                       floor, layout)
-    comparisons = [('1 kHz, adaptive graph, four processes, sample_reliability: best_effort '
-                    '(comparison)', 'real_time_processes_1khz_best_effort', priority,
-                    'best_effort')]
+    comparisons = [(f'1 kHz, adaptive graph, four processes, {name} (comparison)',
+                    f'real_time_processes_1khz_{name.replace(" + ", "_").replace(" ", "_")}',
+                    priority, variant) for name, variant in VARIANTS.items()]
     if priority:
         comparisons.append(('1 kHz, adaptive graph, four processes, without SCHED_FIFO '
                             '(comparison)', 'real_time_processes_1khz_no_fifo', None,
-                            'reliable'))
-    for label, key, prio, reliability in comparisons:
+                            ('reliable', False)))
+    for label, key, prio, (reliability, bundle) in comparisons:
         if prefix is None:
             table.skip(key, label, no_build)
             continue
@@ -925,7 +931,7 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
         try:
             with scheduling(prio) as policy:
                 graph = real_time_processes(d['other'], prefix, RATE_HZ, prio, work,
-                                            reliability)
+                                            reliability, bundle)
         except RuntimeError as exc:
             table.skip(key, label, str(exc))
         else:
@@ -1011,11 +1017,11 @@ def series(runs, seconds=10.0, out=print):
     """
     Repeat the 1 kHz four-process row ``runs`` times, each after its plain-rclpy floor.
 
-    Each run measures the floor, the graph and the graph with ``sample_reliability:
-    best_effort``, back to back. On a virtual machine one row says little: the host's steal
-    changes from minute to minute and decides the tail. This prints every row with its
-    steal, then how many rows of each kind met the goal. Returns {'runs': [{'floor': row,
-    'graph': row, 'graph, best_effort': row}, ...], 'met': {kind: count}}.
+    Each run measures the floor, the graph and the graph in each of :data:`VARIANTS`, back to
+    back. On a virtual machine one row says little: the host's steal changes from minute to
+    minute and decides the tail. This prints every row with its steal, then how many rows of
+    each kind met the goal. Returns {'runs': [{'floor': row, 'graph': row, 'graph,
+    best_effort': row, ...}, ...], 'met': {kind: count}}.
     """
     prefix = install_prefix()
     if prefix is None:
@@ -1024,8 +1030,9 @@ def series(runs, seconds=10.0, out=print):
     work = tempfile.mkdtemp(prefix='mrac-series-')
     _quiet(['plant'] + list(CONTROLLERS))
     measured = []
-    out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s adaptive '
-        f'graph as four processes, reliable and best-effort) at 1 kHz, {os.cpu_count()} cores')
+    out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s each of '
+        f'the adaptive graph as four processes: default, {", ".join(VARIANTS)}) at 1 kHz, '
+        f'{os.cpu_count()} cores')
     out('| run | row | host steal | latency p50 / p99 / max (ms) | late | goal |')
     out('|---|---|---|---|---|---|')
     try:
@@ -1033,9 +1040,10 @@ def series(runs, seconds=10.0, out=print):
             with scheduling(priority):
                 rows = {'floor': pipeline_floor(seconds, RATE_HZ, processes=True,
                                                 priority=priority),
-                        'graph': real_time_processes(seconds, prefix, RATE_HZ, priority, work),
-                        'graph, best_effort': real_time_processes(
-                            seconds, prefix, RATE_HZ, priority, work, 'best_effort')}
+                        'graph': real_time_processes(seconds, prefix, RATE_HZ, priority, work)}
+                for name, variant in VARIANTS.items():
+                    rows[f'graph, {name}'] = real_time_processes(
+                        seconds, prefix, RATE_HZ, priority, work, *variant)
             for name, row in rows.items():
                 row['goal_met'] = meets(row, 'processes')
                 out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '

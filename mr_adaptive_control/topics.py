@@ -108,6 +108,13 @@ APPLIED_VOLTAGE = Topic(
     '/damper/applied_voltage', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'plant',
     'voltage the plant actually applied over [t_k-1, t_k] in position[0] (V), name'
     ' damper_voltage (differs from the command by clipping, fail-safe, before control start)')
+STRUCTURE_MEASUREMENT = Topic(
+    '/structure/measurement', 'sensor_msgs/msg/JointState', SAMPLE_QOS,
+    'plant (sensor_bundle: true)',
+    'the five sensor topics of sample k in one message, for controllers in other processes'
+    ' (sensor_bundle): in position ground_acceleration, damper_force, damper_stroke,'
+    ' damper_stroke_rate, damper_applied_voltage, then floor_i_displacement, floor_i_velocity,'
+    ' floor_i_absolute_acceleration for i = 1..n (SI units as on the five topics)')
 DAMPER_ESTIMATE = Topic(
     '/damper/estimate', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'damper_identifier',
     'identifier output in position: theta_1..theta_5, sigma_a, sigma_0, sigma_1, sigma_0_a_0,'
@@ -126,8 +133,8 @@ CLOCK = Topic(
     'simulated time for use_sim_time nodes')
 
 CONTRACT = (GROUND_ACCELERATION, STRUCTURE_STATE, STRUCTURE_ACCELERATION, DAMPER_FORCE,
-            APPLIED_VOLTAGE, FORCE_COMMAND, VOLTAGE, DAMPER_ESTIMATE, REFERENCE_STATE,
-            LQG_STATE, DIAGNOSTICS, CLOCK)
+            APPLIED_VOLTAGE, STRUCTURE_MEASUREMENT, FORCE_COMMAND, VOLTAGE, DAMPER_ESTIMATE,
+            REFERENCE_STATE, LQG_STATE, DIAGNOSTICS, CLOCK)
 #: The plant's sensor topics: together they make one :class:`Measurement`.
 MEASUREMENT_TOPICS = (GROUND_ACCELERATION, STRUCTURE_STATE, STRUCTURE_ACCELERATION,
                       DAMPER_FORCE, APPLIED_VOLTAGE)
@@ -215,6 +222,15 @@ class SampleClock:
 def floor_names(n):
     """Return the joint names floor_1..floor_n."""
     return [f'floor_{i + 1}' for i in range(n)]
+
+
+def bundle_names(n):
+    """Return the position names of /structure/measurement for n floors (its content)."""
+    floors = floor_names(n)
+    return (['ground_acceleration', 'damper_force', 'damper_stroke', 'damper_stroke_rate',
+             'damper_applied_voltage']
+            + [f'{f}_displacement' for f in floors] + [f'{f}_velocity' for f in floors]
+            + [f'{f}_absolute_acceleration' for f in floors])
 
 
 def vector_message(stamp, names, values, velocity=None, frame_id=''):
@@ -319,6 +335,27 @@ _GROUND = GROUND_ACCELERATION.name
 _FORCE = DAMPER_FORCE.name
 _APPLIED = APPLIED_VOLTAGE.name
 _isfinite = math.isfinite
+_BUNDLE_SCALARS = 5
+_MALFORMED_BUNDLE = {_GROUND: math.nan, _FORCE: math.nan, _STATE: ((), ()), _ACC: ((), ()),
+                     _APPLIED: ((), ())}
+
+
+def bundle_values(position):
+    """
+    Return {sensor topic name: value} of a /structure/measurement ``position`` vector.
+
+    The values are those the five sensor topics give (:func:`message_value`), so a node's
+    samples are the same from either form. A vector of the wrong length gives values that
+    :func:`measurement_from_values` refuses, so the node's fail-safe takes over.
+    """
+    n, rest = divmod(len(position) - _BUNDLE_SCALARS, 3)
+    if rest or n < 1:
+        return _MALFORMED_BUNDLE
+    ground, force, stroke, rate, voltage = position[:_BUNDLE_SCALARS]
+    x = position[_BUNDLE_SCALARS:_BUNDLE_SCALARS + n]
+    xd = position[_BUNDLE_SCALARS + n:_BUNDLE_SCALARS + 2 * n]
+    return {_GROUND: ground, _FORCE: force, _STATE: (x + (stroke,), xd + (rate,)),
+            _ACC: (position[_BUNDLE_SCALARS + 2 * n:], ()), _APPLIED: ((voltage,), ())}
 
 
 def measurement_from_values(t, values):
@@ -614,6 +651,11 @@ class MeasurementEncoder:
         self._ground = Vector3StampedEncoder(frame_id)
         self._force = Vector3StampedEncoder('damper')
         self._voltage = JointStateEncoder([VOLTAGE_NAME])
+        self._bundle = JointStateEncoder(bundle_names(n), frame_id)
+
+    def encode_bundle(self, ns, meas):
+        """Return the /structure/measurement CDR payload (the sample vector without t)."""
+        return self._bundle.encode(ns, meas.vector[1:].tolist())
 
     def encode(self, ns, meas):
         """Return (ground, state, acceleration, force, applied voltage) CDR payloads."""

@@ -41,11 +41,15 @@ def _offline(strategy, params):
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize('strategy', ['adaptive', 'lqg', 'clipped-optimal'])
-def test_lockstep_graph_equals_offline_runner(strategy):
+@pytest.mark.parametrize('strategy,bundle', [
+    ('adaptive', False), ('lqg', False), ('clipped-optimal', False),
+    ('adaptive', True), ('lqg', True)])
+def test_lockstep_graph_equals_offline_runner(strategy, bundle):
+    """Also with ``sensor_bundle``: the controllers then read /structure/measurement only."""
     node_params = ({'lqg_controller': {'voltage_law': 'clipped_optimal'}}
                    if strategy == 'clipped-optimal' else {})
-    with Graph(STRATEGIES[strategy], params=SCENARIO, node_params=node_params) as graph:
+    with Graph(STRATEGIES[strategy], params=dict(SCENARIO, sensor_bundle=bundle),
+               node_params=node_params) as graph:
         graph.run(timeout=300.0)
         result = graph.result(telemetry_topics=TELEMETRY)
         params = {name: dict(node.params) for name, node in graph.nodes.items()}

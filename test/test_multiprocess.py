@@ -68,7 +68,9 @@ def _controller_counters(probe):
     return out
 
 
-def test_four_processes_at_1khz_every_voltage_arrives(prefix, ros_env, tmp_path):
+@pytest.mark.parametrize('bundle', [False, True], ids=['five_sensor_topics', 'sensor_bundle'])
+def test_four_processes_at_1khz_every_voltage_arrives(bundle, prefix, ros_env, tmp_path):
+    """Also with ``sensor_bundle`` (the probe then proves the five topics still flow)."""
     if os.geteuid() != 0:
         pytest.skip('SCHED_FIFO (MRAC_RT_PRIORITY) needs root')
     ros_env = dict(ros_env, MRAC_RT_PRIORITY='50')
@@ -76,19 +78,19 @@ def test_four_processes_at_1khz_every_voltage_arrives(prefix, ros_env, tmp_path)
     # must not be the one that misses samples: real-time too, below the nodes
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))
     try:
-        _four_processes(prefix, ros_env, tmp_path)
+        _four_processes(prefix, ros_env, tmp_path, bundle)
     finally:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
-def _four_processes(prefix, ros_env, tmp_path):
+def _four_processes(prefix, ros_env, tmp_path, bundle):
     steps = int(round(DURATION * RATE_HZ))
-    shared = {'rate_hz': RATE_HZ}
+    shared = {'rate_hz': RATE_HZ, 'sensor_bundle': bundle}
     # the controllers first; once each one's output is up (seen by the probe), the plant,
     # which starts 2 s after its voltage subscription is matched (each controller
     # subscribes only to the sensors it needs, so no min_subscribers per sensor topic)
     # (``plant:`` overrides: the params file's plant section beats a plain ``-p``)
-    plant = {'rate_hz': RATE_HZ, 'plant:duration': DURATION, 'plant:min_subscribers': 0,
+    plant = {**shared, 'plant:duration': DURATION, 'plant:min_subscribers': 0,
              'plant:start_delay': 2.0}
     outputs = ('/damper/voltage', '/damper/estimate', '/damper/force_command')
     with Processes(prefix=prefix, env=ros_env, log_dir=tmp_path) as procs, Probe(
@@ -131,9 +133,10 @@ def _four_processes(prefix, ros_env, tmp_path):
                        if latency.size else (np.nan, np.nan, np.nan))
     late_share = float(np.mean(latency > 1.0 / RATE_HZ)) if latency.size else math.nan
     load = os.getloadavg()
-    print(f'\n4 processes, {RATE_HZ:.0f} Hz, {DURATION:.0f} s, {os.cpu_count()} cores, load '
-          f'{load[0]:.1f}/{load[1]:.1f}: sample -> voltage latency p50 {p50 * 1e3:.2f} ms, '
-          f'p99 {p99 * 1e3:.2f} ms, max {worst * 1e3:.2f} ms, {late_share:.1%} later than '
+    print(f'\n4 processes (sensor_bundle {bundle}), {RATE_HZ:.0f} Hz, {DURATION:.0f} s, '
+          f'{os.cpu_count()} cores, load {load[0]:.1f}/{load[1]:.1f}: sample -> voltage '
+          f'latency p50 {p50 * 1e3:.2f} ms, p99 {p99 * 1e3:.2f} ms, max {worst * 1e3:.2f} '
+          f'ms, {late_share:.1%} later than '
           f'one period; missing {len(missing)} of {steps} (first {missing[:5]}, '
           f'{sum(1 for k in missing if k >= 100)} after sample 100); plant: late '
           f'voltages {late} ({late / steps:.1%}), held {held} ({held / steps:.1%}), '

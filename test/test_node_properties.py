@@ -76,6 +76,8 @@ _VOLTAGE = T.JointStateEncoder([T.VOLTAGE_NAME])
 _EMPTY = T.JointStateEncoder([])
 _ESTIMATE = T.JointStateEncoder(T.ESTIMATE_NAMES())
 _ESTIMATE_SHORT = T.JointStateEncoder(T.ESTIMATE_NAMES()[:5])
+_BUNDLE = T.JointStateEncoder(T.bundle_names(N_FLOORS), 'ground')
+_BUNDLE_SHORT = T.JointStateEncoder(T.bundle_names(N_FLOORS)[:-1], 'ground')
 
 
 def _stamp_ok(ns):
@@ -100,6 +102,11 @@ def _payload(topic, ns, values, variant):
         if variant == 'short':
             return _EMPTY.encode(ns, ())
         return _VOLTAGE.encode(ns, values[:1])
+    if topic == T.STRUCTURE_MEASUREMENT.name:
+        values = (list(values) * 2)[:_BUNDLE.n_position]
+        if variant == 'short':
+            return _BUNDLE_SHORT.encode(ns, values[:-1])
+        return _BUNDLE.encode(ns, values)
     if topic == T.DAMPER_ESTIMATE.name:
         values = (list(values) * 2)[:len(T.ESTIMATE_NAMES())]
         if variant == 'short':
@@ -108,8 +115,10 @@ def _payload(topic, ns, values, variant):
     return _SCALAR.encode(ns, values[0])
 
 
-_TOPICS = [t.name for t in T.MEASUREMENT_TOPICS] + [T.FORCE_COMMAND.name,
-                                                    T.DAMPER_ESTIMATE.name]
+#: a node reads the five sensor topics or, with ``sensor_bundle``, /structure/measurement;
+#: the events of the topics it does not subscribe to are not delivered
+_TOPICS = [t.name for t in T.MEASUREMENT_TOPICS] + [
+    T.STRUCTURE_MEASUREMENT.name, T.FORCE_COMMAND.name, T.DAMPER_ESTIMATE.name]
 #: a plausible identifier estimate (theta_1..5, physical parameters, z, f, eps, trace)
 _BASE_ESTIMATE = [300.0, 10.0, 6e5, 1440.0, 200.0, 250.0, 8.0, 1000.0, 600.0, 170.0, 0.0,
                   0.0, 0.0, 1.0]
@@ -250,11 +259,20 @@ def _node_cases():
         'clipped_optimal': (LQGControllerNode, {'voltage_law': 'clipped_optimal'},
                             _lqg_state, ('fc_pub', 'state_pub')),
         'constant_voltage': (ConstantVoltageNode, {'voltage': 2.0}, lambda core: (), ()),
+        'damper_identifier, sensor_bundle': (DamperIdentifierNode, {'sensor_bundle': True},
+                                             _identifier_state, ('pub',)),
+        'reference_controller, sensor_bundle': (
+            ReferenceControllerNode, {'sensor_bundle': True}, _reference_state,
+            ('fc_pub', 'state_pub')),
+        'inverse_controller, sensor_bundle': (InverseControllerNode, {'sensor_bundle': True},
+                                              _inverse_state, ()),
     }
 
 
 NODE_CASES = ['damper_identifier', 'reference_controller', 'inverse_controller',
-              'lqg_controller', 'clipped_optimal', 'constant_voltage']
+              'lqg_controller', 'clipped_optimal', 'constant_voltage',
+              'damper_identifier, sensor_bundle', 'reference_controller, sensor_bundle',
+              'inverse_controller, sensor_bundle']
 
 
 def _drive(node, events, recorders):

@@ -202,3 +202,14 @@ def test_best_effort_applies_to_the_data_topics_only_and_is_refused_in_lockstep(
         voltage_node(sample_reliability='best_effort', lockstep=True)
     with pytest.raises(ConfigError, match="one of reliable, best_effort, got 'maybe'"):
         voltage_node(sample_reliability='maybe')
+
+
+@pytest.mark.ros
+def test_sensor_bundle_replaces_the_sensor_subscriptions_and_is_read_only(voltage_node):
+    from rclpy.parameter import Parameter
+    five = {t.name for t in T.MEASUREMENT_TOPICS}
+    plain = voltage_node()
+    assert {sub.topic_name for sub in plain._subs} == five
+    node = voltage_node(sensor_bundle=True)
+    assert [sub.topic_name for sub in node._subs] == [T.STRUCTURE_MEASUREMENT.name]
+    assert not node.set_parameters([Parameter('sensor_bundle', value=False)])[0].successful

@@ -115,3 +115,34 @@ def test_packed_measurement_round_trips_through_the_raw_decoders():
         assert getattr(back, field) == getattr(meas, field)
     values[T.STRUCTURE_STATE.name] = (values[T.STRUCTURE_STATE.name][0], (math.nan,) * 4)
     assert T.measurement_from_values(0.5, values) is None
+
+
+@pytest.mark.parametrize('n', [1, 3, 5])
+def test_bundle_carries_the_five_sensor_topics_values_exactly(n):
+    """/structure/measurement: a standard JointState whose values equal the five topics'."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+    rng = np.random.default_rng(n)
+    meas = Measurement(t=0.25, x=rng.normal(size=n), xd=rng.normal(size=n),
+                       abs_acc=rng.normal(size=n), ground_acc=0.1 / 3, force=1e3 / 7,
+                       stroke=-1e-3 / 3, stroke_rate=2.0 / 3, voltage=2.25 / 7)
+    encoder = T.MeasurementEncoder(n)
+    data = encoder.encode_bundle(250_000_000, meas)
+    msg = deserialize_message(data, JointState)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 250_000_000)
+    named = T.named_values(msg)
+    assert list(named) == T.bundle_names(n) and len(named) == 5 + 3 * n
+    assert named['damper_force'] == meas.force and named['damper_stroke_rate'] == 2.0 / 3
+    assert named[f'floor_{n}_absolute_acceleration'] == meas.abs_acc[-1]
+    assert named['floor_1_velocity'] == meas.xd[0]
+    ns, (position, _) = T.raw_decoder(T.STRUCTURE_MEASUREMENT)(data)
+    five = {topic.name: T.raw_decoder(topic)(payload)[1]
+            for topic, payload in zip(T.MEASUREMENT_TOPICS, encoder.encode(ns, meas))}
+    assert ns == 250_000_000 and T.bundle_values(position) == five
+
+
+@pytest.mark.parametrize('length', [0, 4, 5, 7, 13])
+def test_a_bundle_of_the_wrong_length_gives_no_measurement(length):
+    values = T.bundle_values((0.0,) * length)
+    assert set(values) == {t.name for t in T.MEASUREMENT_TOPICS}
+    assert T.measurement_from_values(0.0, values) is None

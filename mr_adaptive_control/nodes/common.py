@@ -235,6 +235,10 @@ def shared_table():
               'topics: reliable (no sample lost; lockstep needs it) or best_effort (real time '
               'only: nothing retransmitted, less work per sample; a recorder needs the same)',
               check=_reliability_check, read_only=True),
+        Param('sensor_bundle', False, 'the plant also publishes the five sensor topics of each '
+              'sample as one /structure/measurement message, and the controllers read that '
+              'instead: one delivery per sample instead of up to three (for controllers in '
+              'other processes)', read_only=True),
     ]
 
 
@@ -504,6 +508,9 @@ class SampleNode(Node):
         self.last_sample_wall = None
         self.last_k = -1
         self._subs = []
+        if sensors and self.params['sensor_bundle']:
+            self._subscribe_bundle([t.name for t in sensors])
+            sensors = []
         for topic in sensors + list(self.SECONDARY):
             self._subscribe(topic)
         self.voltage_pub = None
@@ -532,8 +539,22 @@ class SampleNode(Node):
 
     def _subscribe(self, topic):
         name = topic.name
-        decode = T.raw_decoder(topic)
         put = self.assembler.put
+        self._subscribe_raw(topic, lambda ns, value: put(name, ns, value))
+
+    def _subscribe_bundle(self, names):
+        """Take the sensor topics ``names`` of each sample from one /structure/measurement."""
+        put = self.assembler.put
+
+        def take(ns, value):
+            values = T.bundle_values(value[0])
+            for name in names:
+                put(name, ns, values[name])
+        self._subscribe_raw(T.STRUCTURE_MEASUREMENT, take)
+
+    def _subscribe_raw(self, topic, take):
+        """Subscribe to ``topic`` as raw CDR; ``take(stamp ns, value)`` gets what decodes."""
+        decode = T.raw_decoder(topic)
 
         def callback(data):
             if self._destroyed:
@@ -543,7 +564,7 @@ class SampleNode(Node):
             except ValueError:
                 self.assembler.off_grid += 1
                 return
-            put(name, ns, value)
+            take(ns, value)
 
         self._subs.append(intra.subscribe(self, T.message_class(topic), T.node_name_of(topic),
                                           callback, self.qos(topic)))

@@ -10,7 +10,9 @@ its sample), so /clock only serves ROS tools and the nodes' log and diagnostics 
 a /clock per sample would cost the graph a publish and one take per ``use_sim_time`` node.
 The voltage on ``/damper/voltage`` stamped t_k is what the plant applies over [t_k, t_k+1]
 (clipped into [0, v_max] by the core). Sensor messages go out as CDR packed by
-``topics.MeasurementEncoder``; the voltage is taken raw and unpacked.
+``topics.MeasurementEncoder``; the voltage is taken raw and unpacked. With ``sensor_bundle``
+the same values also go out first as one ``/structure/measurement`` message, which is what
+the controllers then read (the five topics are written to DDS only if something reads them).
 
 - Lockstep (``lockstep: true``): after publishing sample k the plant waits until the voltage
   stamped t_k arrives, steps, and publishes k+1 from inside that callback; the controllers see
@@ -24,7 +26,8 @@ The voltage on ``/damper/voltage`` stamped t_k is what the plant applies over [t
   record of applied voltages) and then stops; ``finished`` turns true.
 - Start: with ``autostart`` the plant starts once ``/damper/voltage`` has a publisher and
   ``/structure/state`` (the one sensor topic every controller reads; controllers subscribe only
-  to what they use) ``min_subscribers`` subscribers, after ``start_delay`` s; the harness
+  to what they use; ``/structure/measurement`` with ``sensor_bundle``) ``min_subscribers``
+  subscribers, after ``start_delay`` s; the harness
   instead calls :meth:`PlantNode.start` when the whole graph is matched.
 """
 
@@ -66,11 +69,15 @@ class PlantNode(Node):
         self.steps = int(math.floor(duration / self.sample_clock.dt + 1e-9)) if duration else 0
         self.diag = Diagnostics(self, self.params['diagnostics_period'], self.counters)
         reliability = self.params['sample_reliability']
+        # with sensor_bundle the controllers read the bundle only; the five still serve others
+        published = T.MEASUREMENT_TOPICS + (
+            (T.STRUCTURE_MEASUREMENT,) if self.params['sensor_bundle'] else ())
         self.pubs = {topic.name: intra.publisher(self, T.message_class(topic),
                                                  T.node_name_of(topic),
                                                  T.sample_qos(topic, reliability))
-                     for topic in T.MEASUREMENT_TOPICS}
+                     for topic in published}
         self._sensor_pubs = tuple(self.pubs[topic.name] for topic in T.MEASUREMENT_TOPICS)
+        self._bundle_pub = self.pubs.get(T.STRUCTURE_MEASUREMENT.name)
         self._encoder = T.MeasurementEncoder(self.plant.structure.n)
         self.clock_pub = (self.create_publisher(ClockMsg, T.CLOCK.name, T.CLOCK.qos)
                           if self.lockstep else None)
@@ -122,9 +129,9 @@ class PlantNode(Node):
             self._start_timer.cancel()
             return
         need = self.params['min_subscribers']
-        state_pub = self.pubs[T.STRUCTURE_STATE.name]
+        sample_pub = self._bundle_pub or self.pubs[T.STRUCTURE_STATE.name]
         matched = (self.voltage_sub.get_publisher_count() >= 1
-                   and state_pub.get_subscription_count() >= need)
+                   and sample_pub.get_subscription_count() >= need)
         now = time.monotonic()
         if not matched:
             self._match_since = None
@@ -156,11 +163,14 @@ class PlantNode(Node):
         ns = self.sample_clock.ns(k)
         if self.clock_pub is not None and k % self._clock_every == 0:
             self.clock_pub.publish(T.encode_clock(ns))
-        payloads = self._encoder.encode(ns, self.plant.measure())
+        meas = self.plant.measure()
+        payloads = self._encoder.encode(ns, meas)
         now = time.monotonic()
         if k < self.publish_wall.size:
             self.publish_wall[k] = now
         self._sent_wall = now
+        if self._bundle_pub is not None:
+            self._bundle_pub.publish(self._encoder.encode_bundle(ns, meas))
         for pub, data in zip(self._sensor_pubs, payloads):
             pub.publish(data)
         if self.steps and k >= self.steps:
