@@ -159,6 +159,64 @@ def scheduling(priority):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
+#: The KVM guest's idle polling (cpuidle driver haltpoll): how long an idle vCPU polls for
+#: work before it halts. A halted vCPU is woken through the hypervisor, which costs the
+#: cross-process graph a wake-up latency on almost every hop.
+HALT_POLL_PATH = '/sys/module/haltpoll/parameters/guest_halt_poll_ns'
+DEFAULT_HALT_POLL_NS = 1_000_000
+
+
+def halt_poll_ns():
+    """
+    Return the guest halt-poll time (ns) for the real-time rows, from ``MRAC_HALT_POLL_NS``.
+
+    Unset: :data:`DEFAULT_HALT_POLL_NS`; a number of ns >= 0: that; anything else (``keep``):
+    None, the machine's setting is left as it is.
+    """
+    value = os.environ.get('MRAC_HALT_POLL_NS')
+    if value is None:
+        return DEFAULT_HALT_POLL_NS
+    try:
+        ns = int(value)
+    except ValueError:
+        return None
+    return ns if ns >= 0 else None
+
+
+def _write_number(path, value):
+    with open(path, 'w') as f:
+        f.write(str(value))
+
+
+@contextlib.contextmanager
+def idle_polling(ns, path=HALT_POLL_PATH):
+    """
+    Run the block with the guest's idle vCPUs polling up to ``ns`` before they halt.
+
+    A machine setting, like SCHED_FIFO a lab would make on a real-time VM; it is restored at
+    the end. Nothing changes if ``ns`` is None, the guest has no haltpoll driver, or the
+    write is refused (not root). Yields the setting in force, as text.
+    """
+    try:
+        with open(path) as f:
+            before = int(f.read())
+    except (OSError, ValueError):
+        yield 'no haltpoll cpuidle driver'
+        return
+    if ns is None or ns == before:
+        yield f'{before} ns'
+        return
+    try:
+        _write_number(path, ns)
+    except OSError as exc:
+        yield f'{before} ns (setting {ns} refused: {exc.strerror})'
+        return
+    try:
+        yield f'{ns} ns (was {before}, restored after)'
+    finally:
+        _write_number(path, before)
+
+
 def _env(priority=None):
     """Return the environment for child processes: this one, with the package importable."""
     env = dict(os.environ)
@@ -835,20 +893,24 @@ def run(quick=False, out=print, budget_s=None):
     if priority:
         rt_text = f'SCHED_FIFO priority {priority} (' + (
             f'MRAC_RT_PRIORITY={given})' if given else 'root, MRAC_RT_PRIORITY unset)')
-    out(f'mrac bench, node graph: {results["cores"]} cores; real-time rows under {rt_text}; '
-        f'FASTRTPS_DEFAULT_PROFILES_FILE={results["fastdds_profile"] or "unset"}')
     try:
-        _lockstep_rows(out, results, d)
-        table = _Table(out, results)
-        out(f'real time, fully adaptive graph: {d["main"]:g} s at 1 kHz; {d["fast"]:g} s at 2 '
-            f'kHz, {d["fastest"]:g} s at 5 kHz, the plain-rclpy floors {d["floor"]:g} s at 1 kHz, '
-            f'{d["fast_floor"]:g} s above (shorter so that the whole bench stays under 5 '
-            f'minutes); after {SETTLE_S:g} s of start-up, not counted')
-        table.header()
-        reserve = 2 * (3 * (d['stage'] + 1.2) + 8) + 3 * d['bag'] + 8   # recorder rows
-        _real_time_rows(table, results, d, priority, prefix, work, budget, reserve)
-        _summary(out, results)
-        _recorder_rows(out, results, d, prefix, work, budget, priority)
+        with idle_polling(halt_poll_ns()) as polled:
+            results['guest_halt_poll'] = polled
+            out(f'mrac bench, node graph: {results["cores"]} cores; real-time rows under '
+                f'{rt_text}; guest halt polling {polled} (MRAC_HALT_POLL_NS); '
+                f'FASTRTPS_DEFAULT_PROFILES_FILE={results["fastdds_profile"] or "unset"}')
+            _lockstep_rows(out, results, d)
+            table = _Table(out, results)
+            out(f'real time, fully adaptive graph: {d["main"]:g} s at 1 kHz; {d["fast"]:g} s '
+                f'at 2 kHz, {d["fastest"]:g} s at 5 kHz, the plain-rclpy floors '
+                f'{d["floor"]:g} s at 1 kHz, {d["fast_floor"]:g} s above (shorter so that the '
+                f'whole bench stays under 5 minutes); after {SETTLE_S:g} s of start-up, not '
+                f'counted')
+            table.header()
+            reserve = 2 * (3 * (d['stage'] + 1.2) + 8) + 3 * d['bag'] + 8   # recorder rows
+            _real_time_rows(table, results, d, priority, prefix, work, budget, reserve)
+            _summary(out, results)
+            _recorder_rows(out, results, d, prefix, work, budget, priority)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     results['graph_wall_s'] = time.monotonic() - budget.start
@@ -914,14 +976,18 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
             graph['wall_s'] = time.monotonic() - began
             table.row(gkey, f'{tag}, adaptive graph, {label}', policy, seconds, graph,
                       floor, layout)
-    comparisons = [(f'1 kHz, adaptive graph, four processes, {name} (comparison)',
-                    f'real_time_processes_1khz_{name.replace(" + ", "_").replace(" ", "_")}',
-                    priority, variant) for name, variant in VARIANTS.items()]
+    fastest = 'sensor_bundle + best_effort'
+    comparisons = [
+        (f'1 kHz, adaptive graph, four processes, {fastest} (comparison)',
+         'real_time_processes_1khz_sensor_bundle_best_effort', priority, VARIANTS[fastest],
+         None),
+        ('1 kHz, adaptive graph, four processes, without guest halt polling (comparison)',
+         'real_time_processes_1khz_no_halt_poll', priority, ('reliable', False), 0)]
     if priority:
         comparisons.append(('1 kHz, adaptive graph, four processes, without SCHED_FIFO '
                             '(comparison)', 'real_time_processes_1khz_no_fifo', None,
-                            ('reliable', False)))
-    for label, key, prio, (reliability, bundle) in comparisons:
+                            ('reliable', False), None))
+    for label, key, prio, (reliability, bundle), poll in comparisons:
         if prefix is None:
             table.skip(key, label, no_build)
             continue
@@ -929,14 +995,15 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
             table.skip(key, label, f'the 5-minute budget ({budget.left():.0f} s left)')
             continue
         try:
-            with scheduling(prio) as policy:
+            with scheduling(prio) as policy, idle_polling(poll) as polled:
                 graph = real_time_processes(d['other'], prefix, RATE_HZ, prio, work,
                                             reliability, bundle)
         except RuntimeError as exc:
             table.skip(key, label, str(exc))
         else:
             floor = results.get('floor_pipeline_processes_1khz')
-            table.row(key, label, policy, d['other'], graph, floor, 'processes')
+            table.row(key, label, policy if poll is None else f'{policy}, halt poll {polled}',
+                      d['other'], graph, floor, 'processes')
 
 
 def _summary(out, results):
@@ -1017,11 +1084,12 @@ def series(runs, seconds=10.0, out=print):
     """
     Repeat the 1 kHz four-process row ``runs`` times, each after its plain-rclpy floor.
 
-    Each run measures the floor, the graph and the graph in each of :data:`VARIANTS`, back to
-    back. On a virtual machine one row says little: the host's steal changes from minute to
-    minute and decides the tail. This prints every row with its steal, then how many rows of
-    each kind met the goal. Returns {'runs': [{'floor': row, 'graph': row, 'graph,
-    best_effort': row, ...}, ...], 'met': {kind: count}}.
+    Each run measures the floor, the graph, the graph in each of :data:`VARIANTS` and the
+    graph without guest halt polling, back to back, all else under :func:`idle_polling`. On a
+    virtual machine one row says little: the host's steal changes from minute to minute. This
+    prints every row with its steal, then how many rows of each kind met the goal. Returns
+    {'runs': [{'floor': row, 'graph': row, 'graph, best_effort': row, ...}, ...], 'met':
+    {kind: count}, 'guest_halt_poll': text}.
     """
     prefix = install_prefix()
     if prefix is None:
@@ -1030,33 +1098,41 @@ def series(runs, seconds=10.0, out=print):
     work = tempfile.mkdtemp(prefix='mrac-series-')
     _quiet(['plant'] + list(CONTROLLERS))
     measured = []
-    out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s each of '
-        f'the adaptive graph as four processes: default, {", ".join(VARIANTS)}) at 1 kHz, '
-        f'{os.cpu_count()} cores')
-    out('| run | row | host steal | latency p50 / p99 / max (ms) | late | goal |')
-    out('|---|---|---|---|---|---|')
+    no_poll = 'graph, no halt polling'
     try:
-        for i in range(runs):
-            with scheduling(priority):
-                rows = {'floor': pipeline_floor(seconds, RATE_HZ, processes=True,
-                                                priority=priority),
-                        'graph': real_time_processes(seconds, prefix, RATE_HZ, priority, work)}
-                for name, variant in VARIANTS.items():
-                    rows[f'graph, {name}'] = real_time_processes(
-                        seconds, prefix, RATE_HZ, priority, work, *variant)
-            for name, row in rows.items():
-                row['goal_met'] = meets(row, 'processes')
-                out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '
-                    f'{row["p50_ms"]:.3f} / {row["p99_ms"]:.3f} / {row["max_ms"]:.2f} | '
-                    f'{100 * row["late_share"]:.2f} % | '
-                    f'{"met" if row["goal_met"] else "missed"} |')
-            measured.append(rows)
+        with idle_polling(halt_poll_ns()) as polled:
+            out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s '
+                f'each of the adaptive graph as four processes: default, '
+                f'{", ".join(VARIANTS)}, default without halt polling) at 1 kHz, '
+                f'{os.cpu_count()} cores, guest halt polling {polled}')
+            out('| run | row | host steal | latency p50 / p99 / max (ms) | late | goal |')
+            out('|---|---|---|---|---|---|')
+            for i in range(runs):
+                with scheduling(priority):
+                    rows = {'floor': pipeline_floor(seconds, RATE_HZ, processes=True,
+                                                    priority=priority),
+                            'graph': real_time_processes(seconds, prefix, RATE_HZ, priority,
+                                                         work)}
+                    for name, variant in VARIANTS.items():
+                        rows[f'graph, {name}'] = real_time_processes(
+                            seconds, prefix, RATE_HZ, priority, work, *variant)
+                    with idle_polling(0):
+                        rows[no_poll] = real_time_processes(seconds, prefix, RATE_HZ,
+                                                            priority, work)
+                for name, row in rows.items():
+                    row['goal_met'] = meets(row, 'processes')
+                    out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '
+                        f'{row["p50_ms"]:.3f} / {row["p99_ms"]:.3f} / {row["max_ms"]:.2f} | '
+                        f'{100 * row["late_share"]:.2f} % | '
+                        f'{"met" if row["goal_met"] else "missed"} |')
+                measured.append(rows)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     met = {name: sum(rows[name]['goal_met'] for rows in measured) for name in measured[0]}
     out(f'goal (p99 < {GOALS["processes"][0]:g} ms, < {100 * GOALS["processes"][1]:g} % late) '
         f'met: ' + ', '.join(f'{name} {count} of {runs}' for name, count in met.items()))
-    return {'runs': measured, 'met': met, 'seconds': seconds, 'cores': os.cpu_count()}
+    return {'runs': measured, 'met': met, 'seconds': seconds, 'cores': os.cpu_count(),
+            'guest_halt_poll': polled}
 
 
 def main(argv=None):

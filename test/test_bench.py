@@ -33,21 +33,52 @@ def test_real_time_row_prints_steal_and_the_goal_verdict():
     assert 'missed' in lines[-1] and results['rt2']['goal_met'] is False
 
 
+def test_idle_polling_sets_the_guest_halt_poll_time_and_restores_it(tmp_path, monkeypatch):
+    knob = tmp_path / 'guest_halt_poll_ns'
+    knob.write_text('0\n')
+    with B.idle_polling(200000, str(knob)) as text:
+        assert knob.read_text() == '200000' and text == '200000 ns (was 0, restored after)'
+        with B.idle_polling(0, str(knob)) as inner:             # a control row inside
+            assert knob.read_text() == '0' and inner.startswith('0 ns (was 200000')
+        assert knob.read_text() == '200000'
+    assert knob.read_text() == '0'
+    with B.idle_polling(None, str(knob)) as text:
+        assert text == '0 ns' and knob.read_text() == '0'
+    with B.idle_polling(5, str(tmp_path / 'absent')) as text:
+        assert text == 'no haltpoll cpuidle driver'
+
+    def refuse(path, value):
+        raise PermissionError(13, 'Permission denied')
+    monkeypatch.setattr(B, '_write_number', refuse)
+    with B.idle_polling(5, str(knob)) as text:
+        assert text == '0 ns (setting 5 refused: Permission denied)'
+
+
+def test_halt_poll_time_comes_from_the_environment(monkeypatch):
+    monkeypatch.delenv('MRAC_HALT_POLL_NS', raising=False)
+    assert B.halt_poll_ns() == B.DEFAULT_HALT_POLL_NS
+    for value, expected in (('0', 0), ('250000', 250000), ('keep', None), ('-1', None)):
+        monkeypatch.setenv('MRAC_HALT_POLL_NS', value)
+        assert B.halt_poll_ns() == expected
+
+
 def test_series_command_runs_the_four_process_row_and_writes_every_run(
         install_prefix, ros_env, tmp_path):
     import json
     import subprocess
     import sys
     out = tmp_path / 'series.json'
+    # MRAC_HALT_POLL_NS=keep: the test leaves the machine's idle polling as it is
     proc = subprocess.run([sys.executable, '-m', 'mr_adaptive_control', 'bench', '--series',
-                           '1', '--quick', '--output', str(out)], env=ros_env,
+                           '1', '--quick', '--output', str(out)],
+                          env=dict(ros_env, MRAC_HALT_POLL_NS='keep'),
                           capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     results = json.loads(out.read_text())
     (run,) = results['runs']
     from mr_adaptive_control.bench_graph import VARIANTS
-    assert set(run) == {'floor', 'graph'} | {f'graph, {name}' for name in VARIANTS} == set(
-        results['met'])
+    assert set(run) == {'floor', 'graph', 'graph, no halt polling'} | {
+        f'graph, {name}' for name in VARIANTS} == set(results['met'])
     for row in run.values():
         assert row['samples'] > 1000            # (none missing: test_multiprocess.py's job)
         assert 0 <= row['host_steal_share'] <= 1 and isinstance(row['goal_met'], bool)
