@@ -58,6 +58,9 @@ GOALS = {'composed': (0.5, 0.001), 'processes': (1.0, 0.01)}
 #: (sample_reliability, sensor_bundle). ``make bench`` and ``--series`` measure each.
 VARIANTS = {'best_effort': ('best_effort', False), 'sensor_bundle': ('reliable', True),
             'sensor_bundle + best_effort': ('best_effort', True)}
+#: What ``config/separate_processes.yaml`` sets, and so what ``make bench``'s four-process
+#: rows run (the defaults, reliable and five sensor topics, are a comparison row).
+SEPARATE_PROCESSES = VARIANTS['sensor_bundle + best_effort']
 DEFAULT_PRIORITY = 50
 #: Recorder stages: total messages/s across the contract's data topics.
 RECORDER_RATES = (10000, 20000, 40000)
@@ -907,7 +910,8 @@ def run(quick=False, out=print, budget_s=None):
                 f'whole bench stays under 5 minutes); after {SETTLE_S:g} s of start-up, not '
                 f'counted')
             table.header()
-            reserve = 2 * (3 * (d['stage'] + 1.2) + 8) + 3 * d['bag'] + 8   # recorder rows
+            # the recorder rows (measured: about 36 s in a full run)
+            reserve = 2 * (3 * (d['stage'] + 1.2) + 8) + d['bag'] + 5
             _real_time_rows(table, results, d, priority, prefix, work, budget, reserve)
             _summary(out, results)
             _recorder_rows(out, results, d, prefix, work, budget, priority)
@@ -946,7 +950,8 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
         seconds = {RATE_HZ: d['main'], RATES_HZ[-1]: d['fastest']}.get(rate, d['fast'])
         floor_s = d['floor'] if rate == RATE_HZ else d['fast_floor']
         for layout in ('composed', 'processes'):
-            label = 'one process' if layout == 'composed' else 'four processes'
+            label = ('one process' if layout == 'composed' else
+                     'four processes, config/separate_processes.yaml')
             fkey, gkey = f'floor_pipeline_{layout}_{key}', f'real_time_{layout}_{key}'
             if layout == 'processes' and prefix is None:
                 table.skip(gkey, f'{tag}, adaptive graph, {label}', no_build)
@@ -969,24 +974,26 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
                     if layout == 'composed':
                         graph = real_time_composed(seconds, rate)
                     else:
-                        graph = real_time_processes(seconds, prefix, rate, priority, work)
+                        graph = real_time_processes(seconds, prefix, rate, priority, work,
+                                                    *SEPARATE_PROCESSES)
             except RuntimeError as exc:
                 table.skip(gkey, f'{tag}, adaptive graph, {label}', str(exc))
                 continue
             graph['wall_s'] = time.monotonic() - began
             table.row(gkey, f'{tag}, adaptive graph, {label}', policy, seconds, graph,
                       floor, layout)
-    fastest = 'sensor_bundle + best_effort'
     comparisons = [
-        (f'1 kHz, adaptive graph, four processes, {fastest} (comparison)',
-         'real_time_processes_1khz_sensor_bundle_best_effort', priority, VARIANTS[fastest],
-         None),
-        ('1 kHz, adaptive graph, four processes, without guest halt polling (comparison)',
-         'real_time_processes_1khz_no_halt_poll', priority, ('reliable', False), 0)]
+        ('1 kHz, adaptive graph, four processes, default transport: reliable, five sensor '
+         'topics (comparison)', 'real_time_processes_1khz_default_transport', priority,
+         ('reliable', False), None),
+        ('1 kHz, adaptive graph, four processes, config/separate_processes.yaml, without '
+         'guest halt polling (comparison)', 'real_time_processes_1khz_no_halt_poll', priority,
+         SEPARATE_PROCESSES, 0)]
     if priority:
-        comparisons.append(('1 kHz, adaptive graph, four processes, without SCHED_FIFO '
-                            '(comparison)', 'real_time_processes_1khz_no_fifo', None,
-                            ('reliable', False), None))
+        comparisons.append(('1 kHz, adaptive graph, four processes, config/separate_processes'
+                            '.yaml, without SCHED_FIFO (comparison)',
+                            'real_time_processes_1khz_no_fifo', None, SEPARATE_PROCESSES,
+                            None))
     for label, key, prio, (reliability, bundle), poll in comparisons:
         if prefix is None:
             table.skip(key, label, no_build)

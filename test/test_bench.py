@@ -87,3 +87,13 @@ def test_series_command_runs_the_four_process_row_and_writes_every_run(
                           '0'], env=ros_env, capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stdout.strip().splitlines() == [
         'mrac bench: --series needs a count of at least 1'] and not bad.stderr
+
+
+def test_the_four_process_rows_run_what_config_separate_processes_sets():
+    import os
+    import yaml
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(repo, 'config', 'separate_processes.yaml')) as f:
+        params = yaml.safe_load(f)['/**']['ros__parameters']
+    assert set(params) == {'sample_reliability', 'sensor_bundle'}
+    assert (params['sample_reliability'], params['sensor_bundle']) == B.SEPARATE_PROCESSES
