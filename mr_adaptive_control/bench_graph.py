@@ -950,15 +950,16 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
         seconds = {RATE_HZ: d['main'], RATES_HZ[-1]: d['fastest']}.get(rate, d['fast'])
         floor_s = d['floor'] if rate == RATE_HZ else d['fast_floor']
         for layout in ('composed', 'processes'):
-            label = ('one process' if layout == 'composed' else
-                     'four processes, config/separate_processes.yaml')
+            label = 'one process' if layout == 'composed' else 'four processes'
+            graph_label = label if layout == 'composed' else (
+                f'{label}, config/separate_processes.yaml')
             fkey, gkey = f'floor_pipeline_{layout}_{key}', f'real_time_{layout}_{key}'
             if layout == 'processes' and prefix is None:
-                table.skip(gkey, f'{tag}, adaptive graph, {label}', no_build)
+                table.skip(gkey, f'{tag}, adaptive graph, {graph_label}', no_build)
                 continue
             extra = 3.0 if layout == 'composed' else 10.0
             if not budget.allows(floor_s + seconds + 2 * extra, reserve):
-                table.skip(gkey, f'{tag}, adaptive graph, {label}',
+                table.skip(gkey, f'{tag}, adaptive graph, {graph_label}',
                            f'the 5-minute budget ({budget.left():.0f} s left)')
                 continue
             began = time.monotonic()
@@ -977,10 +978,10 @@ def _real_time_rows(table, results, d, priority, prefix, work, budget, reserve):
                         graph = real_time_processes(seconds, prefix, rate, priority, work,
                                                     *SEPARATE_PROCESSES)
             except RuntimeError as exc:
-                table.skip(gkey, f'{tag}, adaptive graph, {label}', str(exc))
+                table.skip(gkey, f'{tag}, adaptive graph, {graph_label}', str(exc))
                 continue
             graph['wall_s'] = time.monotonic() - began
-            table.row(gkey, f'{tag}, adaptive graph, {label}', policy, seconds, graph,
+            table.row(gkey, f'{tag}, adaptive graph, {graph_label}', policy, seconds, graph,
                       floor, layout)
     comparisons = [
         ('1 kHz, adaptive graph, four processes, default transport: reliable, five sensor '
