@@ -10,13 +10,27 @@ import pytest
 from mr_adaptive_control import cli
 
 DURATION = '2.0'
+#: a record of the user's own, as ``--record`` takes it: PEER NGA AT2, 4 s at 100 Hz
+USER_RECORD = 'user_record.AT2'
+
+
+def _write_user_record(path):
+    t = np.arange(400) * 0.01
+    acc = 0.2 * np.exp(-0.5 * t) * np.sin(2 * np.pi * 2.0 * t)     # g
+    values = [f'{a:15.7E}' for a in acc]
+    body = '\n'.join(''.join(values[i:i + 5]) for i in range(0, len(values), 5))
+    path.write_text('PEER NGA STRONG MOTION DATABASE RECORD\nUser event, 1/1/2000, Lab, 000\n'
+                    'ACCELERATION TIME SERIES IN UNITS OF G\n'
+                    f'NPTS=  {len(values)}, DT=   .0100 SEC\n{body}\n')
+    return path
 
 
 @pytest.fixture(scope='module')
 def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp('robustness')
+    record = _write_user_record(out / USER_RECORD)
     code = cli.main(['robustness', '--duration', DURATION, '--out', str(out),
-                     '--strategies', 'adaptive', 'passive-on'])
+                     '--strategies', 'adaptive', 'passive-on', '--record', str(record)])
     assert code == 0
     with open(out / 'robustness.json') as handle:
         return out, json.load(handle)
@@ -26,8 +40,9 @@ def test_every_run_is_a_bag_and_every_row_comes_from_one(sweep):
     out, table = sweep
     bags = sorted(os.listdir(out / 'bags'))
     variants = len(cli.ROBUSTNESS_VARIANTS)
-    assert len(bags) == 2 * variants * 3            # two records x variants x (none + 2)
-    assert len(table) == 2 * variants * 2
+    assert len(bags) == 3 * variants * 3            # three records x variants x (none + 2)
+    assert len(table) == 3 * variants * 2
+    assert {row['record'] for row in table} == {'El Centro x5', 'Kanai-Tajimi', USER_RECORD}
     assert {row['strategy'] for row in table} == {'adaptive', 'passive-on'}
     assert all(os.path.isdir(row['bag']) for row in table)
 
