@@ -32,7 +32,9 @@ publishes the result stamped with the sample's own t_k.
   a clean fallback to ``SingleThreadedExecutor`` if it cannot be created.
 - Cost per sample: subscriptions take raw CDR and publishers send CDR packed in Python
   (``topics`` encoders/decoders; the wire format is unchanged), each node subscribes only to
-  the sensor topics its algorithm reads, and counters reach ``/diagnostics`` only when it is
+  the sensor topics its algorithm reads (or, with ``sensor_bundle``, to the one
+  ``/structure/measurement`` that carries them all, whose values go into the same
+  assembler under the same topic names), and counters reach ``/diagnostics`` only when it is
   published. A process started by :func:`run_nodes` freezes the garbage collector's view of
   the start-up objects (``gc.freeze``) and, with ``MRAC_RT_PRIORITY=<1..99>`` in the
   environment, runs under SCHED_FIFO at that priority, set before ``rclpy.init`` so the
