@@ -1088,12 +1088,19 @@ def _recorder_rows(out, results, d, prefix, work, budget, priority):
 
 
 # -- the four-process row, repeated -------------------------------------------------------------
+def rotated(items, i):
+    """Return ``items`` started ``i`` places later (so no row always runs first or last)."""
+    i %= len(items)
+    return items[i:] + items[:i]
+
+
 def series(runs, seconds=10.0, out=print):
     """
     Repeat the 1 kHz four-process row ``runs`` times, each after its plain-rclpy floor.
 
     Each run measures the floor, the graph, the graph in each of :data:`VARIANTS` and the
-    graph without guest halt polling, back to back, all else under :func:`idle_polling`. On a
+    graph without guest halt polling, back to back (each run starting one row later than the
+    one before), all else under :func:`idle_polling`. On a
     virtual machine one row says little: the host's steal changes from minute to minute. This
     prints every row with its steal, then how many rows of each kind met the goal. Returns
     {'runs': [{'floor': row, 'graph': row, 'graph, best_effort': row, ...}, ...], 'met':
@@ -1106,7 +1113,19 @@ def series(runs, seconds=10.0, out=print):
     work = tempfile.mkdtemp(prefix='mrac-series-')
     _quiet(['plant'] + list(CONTROLLERS))
     measured = []
-    no_poll = 'graph, no halt polling'
+
+    def graph(reliability='reliable', bundle=False, poll=None):
+        def measure():
+            with idle_polling(poll):
+                return real_time_processes(seconds, prefix, RATE_HZ, priority, work,
+                                           reliability, bundle)
+        return measure
+    to_measure = {'floor': lambda: pipeline_floor(seconds, RATE_HZ, processes=True,
+                                                  priority=priority),
+                  'graph': graph()}
+    to_measure.update((f'graph, {name}', graph(*variant)) for name, variant in VARIANTS.items())
+    to_measure['graph, no halt polling'] = graph(poll=0)
+    kinds = list(to_measure)
     try:
         with idle_polling(halt_poll_ns()) as polled:
             out(f'{runs} x ({seconds:g} s plain-rclpy four-process floor, then {seconds:g} s '
@@ -1117,16 +1136,8 @@ def series(runs, seconds=10.0, out=print):
             out('|---|---|---|---|---|---|')
             for i in range(runs):
                 with scheduling(priority):
-                    rows = {'floor': pipeline_floor(seconds, RATE_HZ, processes=True,
-                                                    priority=priority),
-                            'graph': real_time_processes(seconds, prefix, RATE_HZ, priority,
-                                                         work)}
-                    for name, variant in VARIANTS.items():
-                        rows[f'graph, {name}'] = real_time_processes(
-                            seconds, prefix, RATE_HZ, priority, work, *variant)
-                    with idle_polling(0):
-                        rows[no_poll] = real_time_processes(seconds, prefix, RATE_HZ,
-                                                            priority, work)
+                    this_run = {name: to_measure[name]() for name in rotated(kinds, i)}
+                rows = {name: this_run[name] for name in kinds}
                 for name, row in rows.items():
                     row['goal_met'] = meets(row, 'processes')
                     out(f'| {i + 1} | {name} | {100 * row["host_steal_share"]:.2f} % | '

@@ -97,3 +97,9 @@ def test_the_four_process_rows_run_what_config_separate_processes_sets():
         params = yaml.safe_load(f)['/**']['ros__parameters']
     assert set(params) == {'sample_reliability', 'sensor_bundle'}
     assert (params['sample_reliability'], params['sensor_bundle']) == B.SEPARATE_PROCESSES
+
+
+def test_series_runs_its_rows_in_a_rotated_order():
+    kinds = ['floor', 'graph', 'graph, best_effort']
+    assert [B.rotated(kinds, i) for i in range(4)] == [
+        kinds, kinds[1:] + kinds[:1], kinds[2:] + kinds[:2], kinds]
