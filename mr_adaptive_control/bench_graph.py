@@ -542,10 +542,15 @@ def _late_share(before, after):
     return late / total if total else float('nan')
 
 
+def _transport(reliability='reliable', bundle=False):
+    """Return the shared parameters of a transport variant (see :data:`VARIANTS`)."""
+    return {'sample_reliability': reliability, 'sensor_bundle': bundle}
+
+
 def _real_time_params(rate, seconds, reliability='reliable', bundle=False):
     """Plant parameters of a real-time row: room in the plant's arrays for the whole row."""
     return dict(SCENARIO, rate_hz=rate, duration=seconds + SETTLE_S + 30.0,
-                sample_reliability=reliability, sensor_bundle=bundle)
+                **_transport(reliability, bundle))
 
 
 def real_time_composed(seconds, rate=RATE_HZ):
@@ -589,8 +594,7 @@ def real_time_processes(seconds, prefix, rate=RATE_HZ, priority=None, log_dir=No
     from mr_adaptive_control import topics as T
     from mr_adaptive_control.harness import Graph, Processes
     env = installed_env(prefix, priority)
-    params = dict(SCENARIO, rate_hz=rate, lockstep=False, sample_reliability=reliability,
-                  sensor_bundle=bundle)
+    params = dict(SCENARIO, rate_hz=rate, lockstep=False, **_transport(reliability, bundle))
     need = ({T.STRUCTURE_MEASUREMENT.name: 3} if bundle else
             {T.STRUCTURE_STATE.name: 3, T.DAMPER_FORCE.name: 2,
              T.GROUND_ACCELERATION.name: 1, T.APPLIED_VOLTAGE.name: 1})
@@ -1100,9 +1104,9 @@ def series(runs, seconds=10.0, out=print):
 
     Each run measures the floor, the graph, the graph in each of :data:`VARIANTS` and the
     graph without guest halt polling, back to back (each run starting one row later than the
-    one before), all else under :func:`idle_polling`. On a
-    virtual machine one row says little: the host's steal changes from minute to minute. This
-    prints every row with its steal, then how many rows of each kind met the goal. Returns
+    one before), all else under :func:`idle_polling`. On a virtual machine one row says
+    little: the host's steal changes from minute to minute. This prints every row with its
+    steal, then how many rows of each kind met the goal. Returns
     {'runs': [{'floor': row, 'graph': row, 'graph, best_effort': row, ...}, ...], 'met':
     {kind: count}, 'guest_halt_poll': text}.
     """

@@ -27,8 +27,8 @@ the controllers then read (the five topics are written to DDS only if something 
 - Start: with ``autostart`` the plant starts once ``/damper/voltage`` has a publisher and
   ``/structure/state`` (the one sensor topic every controller reads; controllers subscribe only
   to what they use; ``/structure/measurement`` with ``sensor_bundle``) ``min_subscribers``
-  subscribers, after ``start_delay`` s; the harness
-  instead calls :meth:`PlantNode.start` when the whole graph is matched.
+  subscribers, after ``start_delay`` s; the harness instead calls :meth:`PlantNode.start`
+  when the whole graph is matched.
 """
 
 import math
