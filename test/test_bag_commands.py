@@ -117,20 +117,19 @@ def test_bag_repair_cli(capsys, tmp_path):
 
 
 def test_identify_equals_recorded_estimates(capsys, graph_bag):
-    """`mrac identify` on a lockstep-recorded bag reproduces /damper/estimate to 1e-9."""
+    """`mrac identify` on a lockstep-recorded bag reproduces /damper/estimate (1e-9 of each peak)."""
     code, out, err = _mrac(capsys, 'identify', graph_bag, '--json')
     assert code == 0, err
     result = json.loads(out)
     compared = result['recorded_estimate']
     assert compared['compared_samples'] == result['samples'] == 1501
-    assert compared['max_rel_difference'] <= 1e-9, compared
-    assert compared['max_abs_difference_theta'] <= 1e-9 * max(map(abs, result['theta_final']))
+    assert compared['equal'] and compared['max_difference_of_peak'] <= 1e-9, compared
     assert result['parameters']['identifier.known_s0a0'] == 600.0
     assert result['physical']['sigma_2'] == 440.0
     code, out, _ = _mrac(capsys, 'identify', graph_bag)
     assert code == 0
     for text in ('final theta_M: theta_1 =', 'physical: sigma_a =', 'RMS epsilon:',
-                 'settling time', 'recorded /damper/estimate: 1501 samples compared'):
+                 'settling time', 'recorded /damper/estimate: 1501 samples compared, equal to the re-run'):
         assert text in out
 
 

@@ -12,7 +12,9 @@ parameters it was recorded with. The sample time is ``1 / rate_hz``, or the medi
 of a foreign bag. The result holds the final theta_M, the physical parameters (7), the RMS of
 epsilon (overall, first 0.5 s, last 1 s), the settling time (every theta_M within 5 % of its final
 value from then on), the convergence time to the true parameters when the bag says the plant was
-the paper's model, and, if the bag has ``/damper/estimate``, the largest difference to it.
+the paper's model, and, if the bag has ``/damper/estimate``, the largest difference to it as a
+fraction of each field's peak over the run (``series.peak_scaled_difference``) with the verdict
+``equal`` (within ``series.SAME_RESULT``: another CPU rounds the last bits differently).
 """
 
 import json
@@ -21,7 +23,8 @@ import math
 import numpy as np
 
 from mr_adaptive_control.bag.reader import BagError, open_bag
-from mr_adaptive_control.bag.series import aligned, read_series, Series
+from mr_adaptive_control.bag.series import aligned, peak_scaled_difference, read_series
+from mr_adaptive_control.bag.series import SAME_RESULT, Series
 
 STATE = '/structure/state'
 FORCE = '/damper/force'
@@ -157,15 +160,17 @@ def _compare(bag, ns, rows, fields):
     stamps, (mine, theirs) = aligned(Series(ESTIMATE, '', ns), series)
     ours = rows[mine][:, [list(fields).index(n) for n in names]]
     recorded = series.position[theirs][:, [series.names.index(n) for n in names]]
-    finite = np.isfinite(ours) & np.isfinite(recorded)
-    diff = np.where(finite, np.abs(ours - recorded), 0.0)
-    scale = np.where(finite, np.maximum(np.abs(recorded), 1e-12), 1.0)
-    worst = int(np.argmax(np.max(diff, axis=0))) if diff.size else 0
+    diff = np.where(np.isfinite(ours) & np.isfinite(recorded), np.abs(ours - recorded), 0.0)
+    scaled = peak_scaled_difference(recorded, ours)
+    worst = int(np.argmax(scaled)) if scaled.size else 0
+    worst_scaled = float(scaled[worst]) if scaled.size else 0.0
     return {'compared_samples': int(stamps.size), 'fields': names,
             'max_abs_difference': float(diff.max()) if diff.size else 0.0,
-            'max_rel_difference': float((diff / scale).max()) if diff.size else 0.0,
+            'max_abs_difference_theta': float(diff[:, :5].max()) if diff.size else 0.0,
+            'max_difference_of_peak': worst_scaled,
             'worst_field': names[worst] if names else None,
-            'max_abs_difference_theta': float(diff[:, :5].max()) if diff.size else 0.0}
+            'tolerance_of_peak': SAME_RESULT,
+            'equal': worst_scaled <= SAME_RESULT}
 
 
 def format_identify(result):
@@ -192,9 +197,12 @@ def format_identify(result):
     if cmp is None:
         lines.append('recorded /damper/estimate: none in the bag')
     else:
+        verdict = 'equal to' if cmp['equal'] else 'DIFFERENT from'
         lines.append(f"recorded /damper/estimate: {cmp['compared_samples']} samples compared,"
-                     f" max |difference| {cmp['max_abs_difference']:.3g}"
-                     f" (theta_M {cmp['max_abs_difference_theta']:.3g}), max relative"
-                     f" {cmp['max_rel_difference']:.3g} ({cmp['worst_field']})")
+                     f" {verdict} the re-run: largest difference"
+                     f" {cmp['max_difference_of_peak']:.3g} of the peak of"
+                     f" {cmp['worst_field']} (tolerance {cmp['tolerance_of_peak']:g}), max"
+                     f" |difference| {cmp['max_abs_difference']:.3g}"
+                     f" (theta_M {cmp['max_abs_difference_theta']:.3g})")
     lines.extend(f'warning: {w}' for w in result['warnings'])
     return '\n'.join(lines)

@@ -17,7 +17,8 @@ Design note: ``regenerate(out)`` (``mrac bags regenerate``) writes three bags:
   from core objects (no graph), so ``mrac identify`` reproduces it.
 
 ``compare(shipped, fresh)`` decodes both bags (rosbags) and returns the differences beyond
-``TOLERANCE`` (relative to each topic's largest value) as lines, [] when they match:
+``series.SAME_RESULT`` (of each signal's peak over the run, ``series.peak_scaled_difference``)
+as lines, [] when they match:
 ``test/test_shipped_bags.py`` regenerates into a temporary directory and fails with the lines
 and the command to rerun when the numerics changed. ``/diagnostics`` (wall-clock content) and
 ``/clock`` (publishing period) are not compared.
@@ -29,6 +30,8 @@ import tempfile
 
 import numpy as np
 
+from mr_adaptive_control.bag.series import peak_scaled_difference, SAME_RESULT
+
 #: The scenario of the closed-loop bags (keys as the ROS parameters).
 EL_CENTRO = {'excitation': 'el-centro', 'excitation.time_scale': 5.0, 'excitation.delay': 1.0,
              'control_start': 1.0}
@@ -39,7 +42,6 @@ SECTION_3C_SECONDS = 6.0
 CLOSED_LOOP = (('el-centro-adaptive', 'adaptive'), ('el-centro-lqg', 'lqg'))
 SECTION_3C = 'section-3c-identification'
 NAMES = tuple(name for name, _ in CLOSED_LOOP) + (SECTION_3C,)
-TOLERANCE = 1e-9
 #: The command that rewrites the shipped bags (printed by the test on a mismatch).
 COMMAND = '.venv/bin/python -m mr_adaptive_control bags regenerate'
 _SKIP = ('/diagnostics', '/clock')
@@ -200,7 +202,7 @@ def _decoded(path):
     return read_series(bag, [t for t in bag.topics if t not in _SKIP])
 
 
-def compare(shipped, fresh, tolerance=TOLERANCE):
+def compare(shipped, fresh, tolerance=SAME_RESULT):
     """Return lines describing where bag ``fresh`` differs from ``shipped`` ([] if nowhere)."""
     old, new = _decoded(shipped), _decoded(fresh)
     problems = []
@@ -222,12 +224,12 @@ def compare(shipped, fresh, tolerance=TOLERANCE):
             if x.shape != y.shape:
                 problems.append(f'{topic} {field}: shape {x.shape} shipped, {y.shape} now')
                 continue
-            both = np.isfinite(x) & np.isfinite(y)
             if not np.array_equal(np.isfinite(x), np.isfinite(y)):
                 problems.append(f'{topic} {field}: non-finite values differ')
-            scale = max(float(np.max(np.abs(x[both]), initial=0.0)), 1e-300)
-            worst = float(np.max(np.abs(x[both] - y[both]), initial=0.0))
-            if worst > tolerance * scale:
-                problems.append(f'{topic} {field}: max difference {worst:.3g}'
-                                f' ({worst / scale:.3g} of its peak {scale:.3g})')
+            scaled = peak_scaled_difference(x, y)
+            worst = int(np.argmax(scaled))
+            if scaled[worst] > tolerance:
+                name = a.names[worst] if field != 'value' and worst < len(a.names) else field
+                problems.append(f'{topic} {field} {name}: max difference {scaled[worst]:.3g}'
+                                ' of its peak')
     return problems
