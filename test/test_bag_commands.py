@@ -218,3 +218,96 @@ def test_replay_and_record_cli(capsys, tmp_path):
     _one_line_error(code, err)
     code, _, err = _mrac(capsys, 'replay', bag, '--remap', 'bad')
     _one_line_error(code, err)
+
+
+#: Another damper than the package's (0.7-1.4x its parameters; sigma_0 a_0 = 800 1/m).
+FOREIGN_DAMPER = {'sigma_a': 1.0872e5 * 1.2 * 0.8, 'sigma_0': 4.9616e5 * 1.2 * 1.3,
+                  'sigma_1': 1400.0, 'sigma_2': 300.0, 'sigma_b': 4400.0 * 0.7,
+                  'a_0': 800.0 / (4.9616e5 * 1.2 * 1.3)}
+
+
+@pytest.fixture(scope='module')
+def foreign_bag(tmp_path_factory):
+    """A bag written by rosbags' writer (no custom_data) of the III.C experiment on FOREIGN."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from mr_adaptive_control.bag.samples import typestore
+    from mr_adaptive_control.bag.shipped import section_3c_inputs
+    from mr_adaptive_control.core.dampers import PaperDamper
+    store = typestore()
+    types = store.types
+    dt = 1e-3
+    t, velocity, voltage = section_3c_inputs(dt, 4.0)
+    damper = PaperDamper(**FOREIGN_DAMPER)
+    z = damper.initial_state()
+    path = tmp_path_factory.mktemp('foreign') / 'bag'
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        joint, wrench = 'sensor_msgs/msg/JointState', 'geometry_msgs/msg/WrenchStamped'
+        state = writer.add_connection('/structure/state', joint, typestore=store)
+        force_conn = writer.add_connection('/damper/force', wrench, typestore=store)
+        applied_conn = writer.add_connection('/damper/applied_voltage', joint, typestore=store)
+        for k in range(velocity.size - 1):
+            ns = 10**9 + k * 10**6
+            header = types['std_msgs/msg/Header'](
+                stamp=types['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9),
+                frame_id='')
+            applied = voltage[k - 1] if k else 0.0
+            force, _ = damper.force(z, 0.0, velocity[k], applied)
+            vec = types['geometry_msgs/msg/Vector3']
+            messages = (
+                (state, joint, types[joint](header=header, name=['damper_stroke'],
+                                            position=np.zeros(1),
+                                            velocity=np.array([velocity[k]]),
+                                            effort=np.zeros(0))),
+                (force_conn, wrench, types[wrench](header=header, wrench=types[
+                    'geometry_msgs/msg/Wrench'](force=vec(x=force, y=0.0, z=0.0),
+                                                torque=vec(x=0.0, y=0.0, z=0.0)))),
+                (applied_conn, joint, types[joint](header=header, name=['damper_voltage'],
+                                                   position=np.array([applied]),
+                                                   velocity=np.zeros(0), effort=np.zeros(0))))
+            for conn, type_name, msg in messages:
+                writer.write(conn, ns, bytes(store.serialize_cdr(msg, type_name)))
+            z = damper.advance(z, velocity[k], velocity[k + 1], voltage[k], dt, 10)
+    return path, PaperDamper(**FOREIGN_DAMPER).theta
+
+
+def _theta_error(result, truth):
+    return float(np.max(np.abs(np.array(result['theta_final'][:4]) - truth[:4])
+                        / np.abs(truth[:4])))
+
+
+def test_identify_a_foreign_damper_with_its_parameters(capsys, foreign_bag):
+    """A bag with no parameters warns; -p with the damper's sigma_2, s0a0 identifies it."""
+    path, truth = foreign_bag
+    code, out, err = _mrac(capsys, 'identify', path)
+    assert code == 0, err
+    assert 'carries no identifier parameters' in err and 'identifier.sigma_2 = 440' in err
+    assert 'identifier.known_s0a0 = 600' in err
+    code, out, err = _mrac(capsys, 'identify', path, '--json')
+    assumed = json.loads(out)
+    assert any('carries no identifier parameters' in w for w in assumed['warnings'])
+    code, out, err = _mrac(capsys, 'identify', path, '--json', '-p',
+                           'identifier.sigma_2:=300', '-p', 'identifier.known_s0a0:=800')
+    assert code == 0, err
+    given = json.loads(out)
+    assert given['warnings'] == [] and given['overridden'] == [
+        'identifier.known_s0a0', 'identifier.sigma_2']
+    assert given['parameters']['identifier.sigma_2'] == 300.0
+    wrong, right = _theta_error(assumed, truth), _theta_error(given, truth)
+    print(f'theta_1..4 worst error: {wrong:.3f} with the defaults, {right:.4f} with -p;'
+          f" RMS eps last 1 s {assumed['rms_epsilon_last_1s']:.3g} vs"
+          f" {given['rms_epsilon_last_1s']:.3g} N")
+    assert right < 0.05 < wrong
+    assert given['rms_epsilon_last_1s'] < 0.5 * assumed['rms_epsilon_last_1s']
+
+
+@pytest.mark.parametrize('item, message', [
+    ('identifier.sigma_22:=1', "unknown identifier parameter 'identifier.sigma_22'"),
+    ('identifier.sigma_2:=-1', 'given with -p: sigma_2 must be >= 0'),
+    ('identifier.sigma_2:=abc', 'identifier.sigma_2 must be a float'),
+    ('identifier.sigma_2=1', 'expected NAME:=VALUE'),
+])
+def test_identify_refuses_a_bad_parameter(capsys, foreign_bag, item, message):
+    """A bad -p is one line naming the parameter and the rule, exit 2."""
+    code, out, err = _mrac(capsys, 'identify', foreign_bag[0], '-p', item)
+    _one_line_error(code, err)
+    assert message in err, err

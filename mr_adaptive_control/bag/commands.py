@@ -12,7 +12,8 @@ with exit code 2; warnings go to stderr as ``mrac: warning: ...`` lines. The ROS
 - ``mrac replay BAG [--rate R] [--start S] [--topics ...] [--remap FROM:=TO ...] [--loop]
   [--clock]``: publish the bag with its timing.
 - ``mrac record [OUT | --out OUT] [--topics ...] [--duration S]``: record a live graph.
-- ``mrac identify BAG [--json]``: the damper identifier re-run offline (``bag.identify``).
+- ``mrac identify BAG [-p NAME:=VALUE ...] [--json]``: the damper identifier re-run offline
+  (``bag.identify``), with identifier parameters by their ROS names.
 - ``mrac report BAG... --out DIR``: the paper's figures as PNG (``bag.report``).
 - ``mrac bags regenerate [--out DIR] [--offline]``: rewrite the shipped example bags
   (``bag.shipped``).
@@ -112,13 +113,29 @@ def cmd_record(args):
 def cmd_identify(args):
     """Re-run the damper identifier offline on a bag and print what it finds."""
     from mr_adaptive_control.bag.identify import format_identify, identify
-    result = identify(args.bag, warn=None if args.json else _warn)
+    result = identify(args.bag, warn=None if args.json else _warn,
+                      overrides=_parameter_overrides(args.param))
     result.pop('history')
     if args.json:
         print(json.dumps(result, default=_json_default))
     else:
         print(format_identify({**result, 'warnings': []}))
     return 0
+
+
+def _parameter_overrides(items):
+    """Return {name: value} of ``-p NAME:=VALUE`` items (values read as YAML, as ROS does)."""
+    import yaml
+    out = {}
+    for item in items or ():
+        name, sep, text = item.partition(':=')
+        if not sep or not name:
+            raise ConfigError(f'-p {item}: expected NAME:=VALUE, e.g. -p identifier.sigma_2:=500')
+        try:
+            out[name] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ConfigError(f'-p {item}: the value is not valid YAML') from None
+    return out
 
 
 def cmd_report(args):
@@ -176,6 +193,9 @@ def register(subparsers):
     ident.add_argument('bag', help='bag with /structure/state, /damper/force, '
                        '/damper/applied_voltage')
     ident.add_argument('--json', action='store_true', help='print one JSON object')
+    ident.add_argument('-p', '--param', action='append', metavar='NAME:=VALUE',
+                       help="an identifier parameter by the node's ROS name, over the bag's"
+                       ' own (repeatable), e.g. -p identifier.sigma_2:=500')
     ident.set_defaults(func=_guarded(cmd_identify))
 
     report = subparsers.add_parser('report', help="the paper's figures (PNG) from bags")

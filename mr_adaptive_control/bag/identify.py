@@ -8,7 +8,9 @@ the force (``/damper/force``) and the voltage applied over the previous sample
 ``nodes.builders.build_identifier`` from the node's parameter defaults, overridden by the
 ``identifier.*``, ``v_max`` and ``rate_hz`` entries of the ``run_parameters`` JSON the bag's
 ``custom_data`` holds (every bag this package writes has it), so a bag re-identifies with the
-parameters it was recorded with. The sample time is ``1 / rate_hz``, or the median stamp interval
+parameters it was recorded with, and then by the ones given on the command line (``-p``, the
+node's ROS parameter names). A bag from another tool carries none: it is identified with the
+package's damper-specific defaults, with a warning saying so. The sample time is ``1 / rate_hz``, or the median stamp interval
 of a foreign bag. The result holds the final theta_M, the physical parameters (7), the RMS of
 epsilon (overall, first 0.5 s, last 1 s), the settling time (every theta_M within 5 % of its final
 value from then on), the convergence time to the true parameters when the bag says the plant was
@@ -42,14 +44,38 @@ def run_parameters(custom_data):
     return value if isinstance(value, dict) else {}
 
 
-def identifier_values(recorded):
-    """Return the identifier node's parameter values with the bag's ``recorded`` ones applied."""
+#: Identifier parameters that describe the damper itself: a bag from another damper needs its own.
+DAMPER_SPECIFIC = ('identifier.sigma_2', 'identifier.known_s0a0')
+
+
+def identifier_values(recorded, overrides=None):
+    """
+    Return the identifier node's parameter values: defaults, the bag's ``recorded`` ones, then
+    ``overrides`` ({ROS parameter name: value}, e.g. from ``mrac identify -p``).
+
+    An override is checked like a ``--ros-args -p`` of the node: an unknown name, a value of
+    the wrong type or out of its range raises ConfigError naming the parameter and the rule.
+    """
+    from mr_adaptive_control.core.validation import ConfigError
     from mr_adaptive_control.nodes import builders
-    values = {row.name: row.default for row in builders.identifier_table()}
+    rows = {row.name: row for row in builders.identifier_table()}
+    values = {name: row.default for name, row in rows.items()}
     values['rate_hz'] = None
     for key in list(values):
         if key in recorded:
             values[key] = recorded[key]
+    for key, value in (overrides or {}).items():
+        row = rows.get(key)
+        if row is None:
+            raise ConfigError(f'unknown identifier parameter {key!r} (known: '
+                              f'{", ".join(sorted(rows))})')
+        if isinstance(row.default, float) and isinstance(value, int) and not isinstance(
+                value, bool):
+            value = float(value)
+        if type(value) is not type(row.default):
+            raise ConfigError(f'{key} must be a {type(row.default).__name__}, got {value!r}')
+        row.validate(value)
+        values[key] = value
     return values
 
 
@@ -76,16 +102,38 @@ def _inputs(bag):
             applied.position[i_applied, 0])
 
 
-def identify(path, warn=None):
-    """Re-run the identifier on the bag at ``path``; return the result dict (module note)."""
+def identify(path, warn=None, overrides=None):
+    """
+    Re-run the identifier on the bag at ``path``; return the result dict (module note).
+
+    ``overrides``: identifier parameters by their ROS names, over the bag's own. A bag that
+    carries no parameters gets a warning (through ``warn``, else in the result's
+    ``warnings``) naming the package defaults it is judged with.
+    """
     from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
     from mr_adaptive_control.core.signals import Measurement
     from mr_adaptive_control.core.validation import ConfigError
     from mr_adaptive_control.nodes import builders
+    overrides = dict(overrides or {})
+    if overrides:
+        try:
+            builders.build_identifier(identifier_values({}, overrides), 1e-3)
+        except ConfigError as exc:
+            raise ConfigError(f'invalid identifier parameters given with -p: {exc}') from None
     bag = open_bag(path, warn=warn)
     recorded = run_parameters(bag.custom_data)
-    values = identifier_values(recorded)
+    values = identifier_values(recorded, overrides)
     ns, rate, force, voltage = _inputs(bag)
+    warnings = list(bag.warnings)
+    assumed = [key for key in DAMPER_SPECIFIC if key not in recorded and key not in overrides]
+    if assumed:
+        text = (f'{bag.path} carries no identifier parameters: assuming this package\'s damper ('
+                + ', '.join(f'{key} = {values[key]:g}' for key in assumed)
+                + '); give your damper\'s with -p NAME:=VALUE')
+        if warn is not None:
+            warn(text)
+        else:
+            warnings.append(text)
     if values['rate_hz']:
         dt = 1.0 / float(values['rate_hz'])
         dt = round(dt * 1e9) / 1e9
@@ -94,7 +142,7 @@ def identify(path, warn=None):
     try:
         identifier = builders.build_identifier(values, dt)
     except ConfigError as exc:
-        raise BagError(f'{bag.path}: the identifier parameters it holds are invalid: {exc}') \
+        raise BagError(f'{bag.path}: invalid identifier parameters: {exc}') \
             from None
     zero = np.zeros(1)
     rows = np.empty((ns.size, len(ESTIMATE_FIELDS)))
@@ -108,7 +156,8 @@ def identify(path, warn=None):
     result.update({'bag': bag.path, 'samples': int(ns.size), 'dt': dt,
                    'rejected': int(identifier.rejected),
                    'parameters': {k: v for k, v in values.items() if k.startswith(
-                       'identifier.')}, 'warnings': list(bag.warnings)})
+                       'identifier.')}, 'overridden': sorted(overrides),
+                   'warnings': warnings})
     result['recorded_estimate'] = _compare(bag, ns, rows, ESTIMATE_FIELDS)
     result['history'] = {'ns': ns, 'estimates': rows, 'fields': list(ESTIMATE_FIELDS)}
     return result
