@@ -13,7 +13,7 @@
     structure.stiffness: [526000.0, 684000.0, 684000.0]
     structure.damper_floor: 1
     identifier.sigma_2: 440.0
-plant:
+/**/plant:
   ros__parameters:
     damper.model: seed
     excitation: el-centro
@@ -22,9 +22,9 @@ plant:
     excitation.delay: 1.0
     control_start: 1.0
     duration: 12.0
-lqg_controller:
+/**/lqg_controller:
   ros__parameters:
     voltage_law: none
-graph:
+/**/graph:
   ros__parameters:
     nodes: [plant, lqg_controller, damper_identifier, inverse_controller]
