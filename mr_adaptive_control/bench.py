@@ -49,7 +49,7 @@ def _structure_floor(seconds, dt=1e-3):
 
 def _offline(strategy, damper, seconds):
     from mr_adaptive_control import strategies
-    from mr_adaptive_control.cli import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
+    from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
     from mr_adaptive_control.core.runner import run
     values = strategies.scenario_values(strategy, **{
         'damper.model': damper, 'excitation.time_scale': DEFAULT_TIME_SCALE,

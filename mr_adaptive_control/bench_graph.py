@@ -796,7 +796,7 @@ def recorder_throughput(prefix, directory, stage_s, rates=RECORDER_RATES, priori
 def bag_bytes(directory, simulated):
     """Record a 1 kHz adaptive lockstep run into a bag; return its bytes per simulated s."""
     from mr_adaptive_control.bag import open_bag
-    from mr_adaptive_control.cli import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
+    from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
     from mr_adaptive_control.harness import run_graph
     run = run_graph('adaptive', {'excitation.time_scale': DEFAULT_TIME_SCALE,
                                  'excitation.delay': DEFAULT_CONTROL_START,

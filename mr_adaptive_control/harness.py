@@ -465,19 +465,19 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     Run one strategy through the node graph in lockstep; return a :class:`GraphRun`.
 
     The parameter values are ``strategies.scenario_values(strategy, **overrides)`` (the same
-    values the offline ``cli.run_scenario`` builds its core objects from), given to every
+    values the offline ``scenario.run_scenario`` builds its core objects from), given to every
     node; ``duration`` defaults to the offline default (the record plus 1 s, whole seconds).
     ``bag_dir``: also record every contract topic (in-process ``RecorderNode``, simulated
     log time) into ``bag_dir/<scenario>-<strategy>-<UTC time>``, named as offline runs are.
     ``timeout``: wall seconds for the run (default 60 + 30 per simulated second), then
     TimeoutError.
     """
-    from mr_adaptive_control import cli, strategies
+    from mr_adaptive_control import scenario, strategies
     from mr_adaptive_control.nodes import builders
     values = strategies.scenario_values(strategy, **overrides)
     clock = T.SampleClock.from_rate(values['rate_hz'])
     if duration is None:
-        duration = cli.default_duration(builders.build_plant(values, clock.dt))
+        duration = scenario.default_duration(builders.build_plant(values, clock.dt))
     if not duration > 0.0:
         raise ValueError(f'duration must be > 0, got {duration!r}')
     values['duration'] = float(duration)
@@ -496,7 +496,7 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
         result = graph.result(telemetry_topics=_TELEMETRY)
         counters = graph.plant.counters()
         plant = graph.plant.plant
-    metrics = cli.scenario_metrics(plant, result)
+    metrics = scenario.scenario_metrics(plant, result)
     return GraphRun(plant=plant, result=result, metrics=metrics, counters=counters, wall=wall,
                     bag=bag, values=values)
 
@@ -531,7 +531,7 @@ def simulate_graph(strategy, overrides, duration=None, bag_dir=None):
     """
     Run one strategy through the node graph in lockstep; return the metrics dict.
 
-    The dict is the one ``cli.run_scenario`` returns for the same ``strategy`` and
+    The dict is the one ``scenario.run_scenario`` returns for the same ``strategy`` and
     ``overrides`` (``RunResult.metrics()`` plus identifier_convergence_time, theta_final,
     theta_S_final): equal to it to 1e-9 relative, since lockstep reproduces the offline run.
     ``bag_dir``: see :func:`run_graph`.

@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pytest
 
-from mr_adaptive_control import cli
+from mr_adaptive_control import cli, scenario
 from mr_adaptive_control.bag.samples import write_synthetic_bag
 
 EL_CENTRO = {'excitation.time_scale': 5.0, 'excitation.delay': 1.0, 'control_start': 1.0}
@@ -47,7 +47,7 @@ def offline_lqg_bag(tmp_path_factory):
     """Write 1.5 s of the offline LQG run as a bag; return it."""
     from mr_adaptive_control import strategies
     from mr_adaptive_control.bag.offline import write_run_bag
-    _, result, _ = cli.run_scenario('lqg', dict(EL_CENTRO), 1.5)
+    _, result, _ = scenario.run_scenario('lqg', dict(EL_CENTRO), 1.5)
     values = strategies.scenario_values('lqg', **EL_CENTRO)
     return write_run_bag(result, values, 'lqg', tmp_path_factory.mktemp('offline'))
 
@@ -117,7 +117,7 @@ def test_bag_repair_cli(capsys, tmp_path):
 
 
 def test_identify_equals_recorded_estimates(capsys, graph_bag):
-    """`mrac identify` on a lockstep-recorded bag reproduces /damper/estimate (1e-9 of each peak)."""
+    """`mrac identify` on a lockstep bag reproduces /damper/estimate (1e-9 of each peak)."""
     code, out, err = _mrac(capsys, 'identify', graph_bag, '--json')
     assert code == 0, err
     result = json.loads(out)
@@ -129,7 +129,8 @@ def test_identify_equals_recorded_estimates(capsys, graph_bag):
     code, out, _ = _mrac(capsys, 'identify', graph_bag)
     assert code == 0
     for text in ('final theta_M: theta_1 =', 'physical: sigma_a =', 'RMS epsilon:',
-                 'settling time', 'recorded /damper/estimate: 1501 samples compared, equal to the re-run'):
+                 'settling time',
+                 'recorded /damper/estimate: 1501 samples compared, equal to the re-run'):
         assert text in out
 
 
@@ -228,7 +229,7 @@ FOREIGN_DAMPER = {'sigma_a': 1.0872e5 * 1.2 * 0.8, 'sigma_0': 4.9616e5 * 1.2 * 1
 
 @pytest.fixture(scope='module')
 def foreign_bag(tmp_path_factory):
-    """A bag written by rosbags' writer (no custom_data) of the III.C experiment on FOREIGN."""
+    """Write the III.C experiment on FOREIGN_DAMPER with rosbags' writer (no custom_data)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from mr_adaptive_control.bag.samples import typestore
     from mr_adaptive_control.bag.shipped import section_3c_inputs

@@ -12,7 +12,7 @@ import re
 
 import pytest
 
-from mr_adaptive_control import cli, strategies
+from mr_adaptive_control import scenario, strategies
 from mr_adaptive_control.bag.offline import write_run_bag
 from mr_adaptive_control.bag.reader import open_bag
 from mr_adaptive_control.strategies import STRATEGIES
@@ -35,7 +35,7 @@ SENSORS = {'/ground/acceleration', '/structure/state', '/structure/acceleration'
 def _offline(strategy, overrides=EL_CENTRO, seconds=SECONDS):
     values = strategies.scenario_values(strategy, **overrides)
     values['duration'] = seconds
-    _, result, _ = cli.run_scenario(strategy, dict(overrides), seconds)
+    _, result, _ = scenario.run_scenario(strategy, dict(overrides), seconds)
     return result, values
 
 

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from mr_adaptive_control import strategies
-from mr_adaptive_control.cli import DEFAULT_TIME_SCALE
 from mr_adaptive_control.core import compiled, dampers, ground_motion as gm, jit, runner
 from mr_adaptive_control.core.lqg import LQGForceCommand
 from mr_adaptive_control.core.plant import Plant, SensorNoise, VoltageLink
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.core.structure import ShearBuilding
+from mr_adaptive_control.scenario import DEFAULT_TIME_SCALE
 
 DT = 1e-3
 #: El Centro x5 from t = 0.5 s, control from 0.7 s: 2.5 s holds the strong motion.

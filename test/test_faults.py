@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from mr_adaptive_control.cli import run_scenario
 from mr_adaptive_control.core.plant import VoltageLink
 from mr_adaptive_control.core.validation import ConfigError
+from mr_adaptive_control.scenario import run_scenario
 
 EL_CENTRO = {'excitation.time_scale': 5.0, 'excitation.delay': 1.0, 'control_start': 1.0}
 

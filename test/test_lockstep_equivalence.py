@@ -79,8 +79,8 @@ SHORT = {'excitation.time_scale': 5.0, 'excitation.delay': 0.1, 'control_start':
 @pytest.mark.parametrize('strategy', strategies.STRATEGIES)
 def test_simulate_graph_metrics_equal_the_offline_run_scenario(strategy):
     """Every strategy of the comparison ('none' is the harness's 'uncontrolled')."""
-    from mr_adaptive_control import cli, harness
-    _, _, offline = cli.run_scenario(strategy, SHORT, 0.5)
+    from mr_adaptive_control import harness, scenario
+    _, _, offline = scenario.run_scenario(strategy, SHORT, 0.5)
     run = harness.run_graph(strategy, SHORT, 0.5)
     assert run.counters['timeouts'] == 0 and run.counters['on_time'] == 500
     assert set(run.metrics) == set(offline)

@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
-from mr_adaptive_control import cli
+from mr_adaptive_control import cli, scenario
 
 DURATION = '2.0'
 #: a record of the user's own, as ``--record`` takes it: PEER NGA AT2, 4 s at 100 Hz
@@ -53,8 +53,8 @@ def test_rows_equal_the_metrics_of_the_same_runs_computed_directly(sweep):
                and r['strategy'] == 'adaptive')
     args = cli.build_parser().parse_args(['robustness', '--duration', DURATION])
     overrides = cli._scenario_overrides(args)
-    ref = cli.run_scenario('none', overrides, float(DURATION))[2]
-    m = cli.run_scenario('adaptive', overrides, float(DURATION))[2]
+    ref = scenario.run_scenario('none', overrides, float(DURATION))[2]
+    m = scenario.run_scenario('adaptive', overrides, float(DURATION))[2]
     expected = np.array(m['peak_abs_accel']) / np.array(ref['peak_abs_accel'])
     np.testing.assert_allclose(row['peak_accel_ratio'], expected, rtol=1e-12)
     assert row['peak_drift_ratio'] == pytest.approx(

@@ -2,21 +2,21 @@
 ``mrac identify``: re-run the damper identifier (8)-(13) offline on a bag.
 
 Design note: the inputs are what the ``damper_identifier`` node subscribes to, joined by header
-stamp: the stroke rate (``velocity`` of the ``damper_stroke`` entry of ``/structure/state``),
-the force (``/damper/force``) and the voltage applied over the previous sample
+stamp: the stroke rate (``velocity`` of the ``damper_stroke`` entry of ``/structure/state``), the
+force (``/damper/force``) and the voltage applied over the previous sample
 (``/damper/applied_voltage``). The identifier is the core ``AdaptiveIdentifier`` built by
 ``nodes.builders.build_identifier`` from the node's parameter defaults, overridden by the
 ``identifier.*``, ``v_max`` and ``rate_hz`` entries of the ``run_parameters`` JSON the bag's
 ``custom_data`` holds (every bag this package writes has it), so a bag re-identifies with the
-parameters it was recorded with, and then by the ones given on the command line (``-p``, the
-node's ROS parameter names). A bag from another tool carries none: it is identified with the
-package's damper-specific defaults, with a warning saying so. The sample time is ``1 / rate_hz``, or the median stamp interval
-of a foreign bag. The result holds the final theta_M, the physical parameters (7), the RMS of
-epsilon (overall, first 0.5 s, last 1 s), the settling time (every theta_M within 5 % of its final
-value from then on), the convergence time to the true parameters when the bag says the plant was
-the paper's model, and, if the bag has ``/damper/estimate``, the largest difference to it as a
-fraction of each field's peak over the run (``series.peak_scaled_difference``) with the verdict
-``equal`` (within ``series.SAME_RESULT``: another CPU rounds the last bits differently).
+parameters it was recorded with, and then by the ones given on the command line (``-p``, the node's
+ROS parameter names). A bag from another tool carries none: it is identified with the package's
+damper-specific defaults, with a warning saying so. The sample time is ``1 / rate_hz``, or the
+median stamp interval of a foreign bag. The result holds the final theta_M, the physical parameters
+(7), the RMS of epsilon (overall, first 0.5 s, last 1 s), the settling time (every theta_M within 5
+% of its final value from then on), the convergence time to the true parameters when the bag says
+the plant was the paper's model, and, if the bag has ``/damper/estimate``, the largest difference
+to it as a fraction of each field's peak over the run (``series.peak_scaled_difference``) with the
+verdict ``equal`` (within ``series.SAME_RESULT``: another CPU rounds the last bits differently).
 """
 
 import json
@@ -50,8 +50,10 @@ DAMPER_SPECIFIC = ('identifier.sigma_2', 'identifier.known_s0a0')
 
 def identifier_values(recorded, overrides=None):
     """
-    Return the identifier node's parameter values: defaults, the bag's ``recorded`` ones, then
-    ``overrides`` ({ROS parameter name: value}, e.g. from ``mrac identify -p``).
+    Return the identifier node's parameter values for a bag.
+
+    Defaults, then the bag's ``recorded`` ones, then ``overrides`` ({ROS parameter name:
+    value}, e.g. from ``mrac identify -p``).
 
     An override is checked like a ``--ros-args -p`` of the node: an unknown name, a value of
     the wrong type or out of its range raises ConfigError naming the parameter and the rule.
@@ -127,9 +129,9 @@ def identify(path, warn=None, overrides=None):
     warnings = list(bag.warnings)
     assumed = [key for key in DAMPER_SPECIFIC if key not in recorded and key not in overrides]
     if assumed:
-        text = (f'{bag.path} carries no identifier parameters: assuming this package\'s damper ('
+        text = (f"{bag.path} carries no identifier parameters: assuming this package's damper ("
                 + ', '.join(f'{key} = {values[key]:g}' for key in assumed)
-                + '); give your damper\'s with -p NAME:=VALUE')
+                + "); give your damper's with -p NAME:=VALUE")
         if warn is not None:
             warn(text)
         else:
@@ -248,7 +250,7 @@ def format_identify(result):
     else:
         verdict = 'equal to' if cmp['equal'] else 'DIFFERENT from'
         lines.append(f"recorded /damper/estimate: {cmp['compared_samples']} samples compared,"
-                     f" {verdict} the re-run: largest difference"
+                     f' {verdict} the re-run: largest difference'
                      f" {cmp['max_difference_of_peak']:.3g} of the peak of"
                      f" {cmp['worst_field']} (tolerance {cmp['tolerance_of_peak']:g}), max"
                      f" |difference| {cmp['max_abs_difference']:.3g}"

@@ -71,7 +71,7 @@ def closed_loop_bag(strategy, work, name, graph=True):
     path = os.path.join(work, name)
     if not graph:
         from mr_adaptive_control.bag.offline import write_run_bag
-        from mr_adaptive_control.cli import run_scenario
+        from mr_adaptive_control.scenario import run_scenario
         _, result, _ = run_scenario(strategy, dict(EL_CENTRO), SECONDS)
         return write_run_bag(result, values, strategy, work, name=name,
                              scenario='el-centro-x5')
