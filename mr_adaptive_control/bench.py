@@ -97,6 +97,8 @@ def main(args):
     """Run the benchmarks, print one table, write JSON."""
     if args.series is not None:
         return _series(args)
+    if args.startup is not None:
+        return _startup(args)
     begin = time.monotonic()
     seconds = 3.0 if args.quick else 30.0
     results = {'cores': os.cpu_count(), 'simulated_seconds': seconds}
@@ -137,6 +139,15 @@ def _write(results, path):
         json.dump(results, handle, indent=2)
     print(f'written: {path}')
     return 0
+
+
+def _startup(args):
+    """``mrac bench --startup N``: start-up and discovery times (see bench_startup)."""
+    from mr_adaptive_control import bench_startup
+    if args.startup < 1:
+        print('mrac bench: --startup needs a count of at least 1')
+        return 2
+    return _write(bench_startup.run(args.startup), args.output)
 
 
 def _series(args):

@@ -380,6 +380,9 @@ def build_parser():
     bench.add_argument('--series', type=int, metavar='N',
                        help='only the 1 kHz four-process rows (floor, graph, best-effort '
                             'graph), N times each, with the host steal of every row')
+    bench.add_argument('--startup', type=int, metavar='N',
+                       help='only the start-up rows: seconds from exec until an executable is'
+                       ' in the graph, N starts per discovery setting')
     bench.set_defaults(func=cmd_bench)
     from mr_adaptive_control.bag import commands as bag_commands
     bag_commands.register(sub)
