@@ -373,3 +373,116 @@ def test_huge_finite_sample_keeps_state_finite(known, huge):
 def test_any_input_sequence_keeps_state_finite(rows, known):
     """Any sequence of finite/non-finite/huge samples: no exception, a finite state."""
     _check_sequence(rows, known)
+
+
+# -- robustness to one absurd sample and bounds in every mode ---------------------------------
+def _shipped_bag_inputs():
+    """Return (builder of the bag's identifier, stroke rate, force, voltage) of a shipped bag."""
+    import os
+    from mr_adaptive_control.bag.identify import _inputs, identifier_values, run_parameters
+    from mr_adaptive_control.bag.reader import open_bag
+    from mr_adaptive_control.nodes import builders
+    bag = open_bag(os.path.join(os.path.dirname(__file__), '..', 'bags', 'el-centro-adaptive'))
+    values = identifier_values(run_parameters(bag.custom_data))
+    _, rate, force, voltage = _inputs(bag)
+    return lambda: builders.build_identifier(values, 1e-3), rate, force, voltage
+
+
+@pytest.fixture(scope='module')
+def glitch_sources(record_1ms):
+    """A simulated record (glitch at 3 s) and the shipped closed-loop bag (glitch at 2 s)."""
+    _, rate, force, voltage = record_1ms
+    return {'record': (lambda: AdaptiveIdentifier(1e-3), rate, force, voltage, 3000),
+            'shipped bag': (*_shipped_bag_inputs(), 2000)}
+
+
+def _run(ident, rate, force, voltage):
+    theta = np.empty((rate.size, 5))
+    for k in range(rate.size):
+        theta[k] = ident.update(sample(k * 1e-3, rate[k], force[k], voltage[k])).theta
+    return theta
+
+
+@pytest.mark.parametrize('source', ['record', 'shipped bag'])
+@pytest.mark.parametrize('field, value, rejected', [
+    ('force', 1e5, 1), ('force', 1e7, 1), ('force', -2e4, 0),  # beyond and within force_max
+    ('stroke_rate', 1e3, 1),                                  # beyond stroke_rate_max
+    ('stroke_rate', 1.9, 1),                                  # within it, a jump too fast
+    ('stroke_rate offset', 0.04, 0),                          # within stroke_accel_max * dt
+])
+def test_one_absurd_sample_moves_no_theta_more_than_a_few_percent(glitch_sources, source,
+                                                                  field, value, rejected):
+    """One glitch of any size: every theta within 3 % of the clean run, within 5 % after 2 s."""
+    make, rate, force, voltage, k0 = glitch_sources[source]
+    clean = _run(make(), rate, force, voltage)
+    rate, force = rate.copy(), force.copy()
+    if field == 'force':
+        force[k0] = value
+    elif field == 'stroke_rate':
+        rate[k0] = value
+    else:
+        rate[k0] += value
+    ident = make()
+    theta = _run(ident, rate, force, voltage)
+    moved = np.abs(theta[k0:] / clean[k0:] - 1.0).max()
+    print(f'{source}, {field} {value:g}: largest move {moved:.4f}, rejected {ident.rejected}')
+    assert moved < 0.03
+    back = min(k0 + 2000, rate.size - 1)                  # 2 s later, or the bag's end
+    assert np.all(np.abs(theta[back] / theta[k0 - 1] - 1.0) < 0.05)
+    assert ident.rejected == rejected
+
+
+@pytest.mark.parametrize('field, value, counter', [
+    ('force', 1e7, 'force_gated'), ('rate', 10.0, 'stroke_rate_gated'),
+    ('rate', 0.3, 'stroke_rate_gated'),                    # a jump of 0.3 m/s in 1 ms
+])
+def test_implausible_sample_rejected_counted_and_estimate_held(record_1ms, field, value,
+                                                               counter):
+    """A gated sample: counted, the estimate object held, theta and Gamma untouched."""
+    ident = AdaptiveIdentifier(1e-3)
+    for values in list(zip(*record_1ms))[:300]:
+        ident.update(sample(*values))
+    theta_s, gamma_s, _, samples, estimate = _state(ident)
+    values = {'rate': record_1ms[1][300], 'force': record_1ms[2][300]}
+    values[field] = value
+    assert ident.update(sample(0.3, values['rate'], values['force'], 1.0)) is estimate
+    np.testing.assert_array_equal(ident.theta_s, theta_s)
+    np.testing.assert_array_equal(ident.gamma_s, gamma_s)
+    assert ident.samples == samples and ident.rejected == 1 and getattr(ident, counter) == 1
+    # the next plausible sample is accepted (the rate allowance spans the rejected sample)
+    ident.update(sample(*[r[301] for r in record_1ms]))
+    assert ident.samples == samples + 1
+
+
+#: two dampers whose parameters are 0.7-1.4 x the nominal ones
+OTHER_DAMPERS = ({'sigma_a': 1.4, 'sigma_0': 0.7, 'sigma_1': 1.3, 'sigma_b': 0.8, 'a_0': 1.2},
+                 {'sigma_a': 0.7, 'sigma_0': 1.4, 'sigma_1': 0.7, 'sigma_b': 1.4, 'a_0': 0.7})
+
+
+@pytest.mark.parametrize('factors', OTHER_DAMPERS)
+def test_paper_literal_mode_stays_bounded_on_another_damper(factors):
+    """
+    known_s0a0 = 0 on a damper 0.7-1.4 x the nominal one: every estimate in its box, eps falls.
+
+    Measured on 12 s of the multi-sine stroke (``pytest -s``): RMS eps 145 -> 70 N and
+    253 -> 38 N from the first 0.5 s to the last second.
+    """
+    damper = dampers.PaperDamper(**{name: value * factors.get(name, 1.0)
+                                    for name, value in dampers.PAPER_TRUE.items()})
+    record = stroke_record(12.0, 1e-3, after=damper, switch=0.0)
+    ident = AdaptiveIdentifier(1e-3, known_s0a0=0.0)
+    theta, eps, s0a0 = np.empty((record[0].size, 5)), np.empty(record[0].size), np.empty(
+        record[0].size)
+    for k, values in enumerate(zip(*record)):
+        est = ident.update(sample(*values))
+        theta[k], eps[k], s0a0[k] = est.theta, est.epsilon, est.s0a0
+    assert np.all(theta[:, 0] <= ident.sigma_a_max) and np.all(theta[:, 1] <= ident.sigma_0_max)
+    assert np.all(theta[:, 4] <= ident.sigma_b_max) and np.all(theta >= 0.0)
+    sigma_1 = theta[:, 3] - ident.sigma_2
+    assert np.all((sigma_1 >= ident.sigma_1_min) & (sigma_1 <= ident.sigma_1_max * (1 + 1e-12)))
+    assert np.all((s0a0 >= ident.s0a0_min * (1 - 1e-12)) & (s0a0 <= ident.s0a0_max * (1 + 1e-12)))
+    first, last = (np.sqrt(np.mean(e ** 2)) for e in (eps[:500], eps[-1000:]))
+    print(f'paper-literal on {factors}: RMS eps {first:.0f} N (first 0.5 s) -> {last:.0f} N '
+          f'(last 1 s); theta / truth {np.round(theta[-1] / damper.theta, 2)}')
+    assert last < first
+    assert np.abs(eps).max() < 2.0 * np.abs(record[2]).max()

@@ -26,8 +26,9 @@ Safeguards the paper leaves implicit (all documented parameters):
   so one scalar Gamma(0) suits entries of very different units.
 * Projection onto the assumptions' bounds after each step: sigma_1_hat = theta4 - sigma_2 in
   [sigma_1_min, sigma_1_max] (assumption iii, and sigma_1 > 0 so that s0 a0 = theta3 /
-  sigma_1 is defined), (s0 a0)_hat >= s0a0_min (assumption ii: g_hat = 1/(s0 a0)_hat <=
-  g_max), theta1, theta2, theta5 >= 0 (physical stiffness and viscosity).
+  sigma_1 is defined), (s0 a0)_hat in [s0a0_min, s0a0_max] (assumption ii: g_hat = 1/(s0
+  a0)_hat <= g_max), theta1, theta2, theta5 in [0, sigma_a_max], [0, sigma_0_max], [0,
+  sigma_b_max] (physical stiffness and viscosity of a damper of bounded size).
 * Bounded gain: with lambda1 > 0 and no excitation, (13) grows Gamma like e^(lambda1 t); the
   trace of Gamma_s is capped at ``trace_max`` (scaled down when it would exceed it), so
   Gamma stays bounded through quiet periods and the next excitation is still identified.
@@ -40,8 +41,12 @@ Safeguards the paper leaves implicit (all documented parameters):
   because the observer (9) depends on the estimate of s0 a0; see the README for numbers.
 * ``voltage_lag`` (0 = off): the rate (1/s) of a first-order filter applied to the measured
   voltage before it enters the regressor, for dampers whose coil current lags the command.
-* Non-finite samples are rejected (counted in ``rejected``); the state is not touched and the
-  last estimate is held.
+* Non-finite samples, and implausible ones (|f| > force_max, |x'| > stroke_rate_max, or x'
+  jumping from the last accepted sample faster than stroke_accel_max), are rejected (counted
+  in ``rejected``, the gated ones also in ``force_gated``, ``stroke_rate_gated``): the last
+  estimate is held and the observer (9) spans the gap to the next accepted sample.
+* Bounded step: the output error entering (12) and (9) is clipped to +-epsilon_max, so one
+  sample moves theta by at most dt |Gamma a| epsilon_max / norm, whatever its size.
 
 One sample's math is the compiled kernel :func:`identifier_update`, on a flat state vector
 that the class's attributes read; :meth:`AdaptiveIdentifier.update` and the compiled closed
@@ -125,10 +130,11 @@ class DamperEstimate:
 
 
 # Layout of the identifier's state vector: theta_s, Gamma_s (row-major), z_hat, the filtered
-# voltage, the last accepted stroke rate, the rejected and accepted sample counts, then the
-# estimate at the last accepted sample in the order of ESTIMATE_FIELDS.
-_THETA_S, _GAMMA_S, _Z_HAT, _VOLTAGE, _LAST_RATE, _REJECTED, _SAMPLES, _ESTIMATE = (
-    0, 5, 30, 31, 32, 33, 34, 35)
+# voltage, the last accepted stroke rate, the rejected and accepted sample counts, the samples
+# rejected since the last accepted one, the samples rejected by the force and the stroke-rate
+# gates, then the estimate at the last accepted sample in the order of ESTIMATE_FIELDS.
+(_THETA_S, _GAMMA_S, _Z_HAT, _VOLTAGE, _LAST_RATE, _REJECTED, _SAMPLES, _GAP, _FORCE_GATED,
+ _RATE_GATED, _ESTIMATE) = (0, 5, 30, 31, 32, 33, 34, 35, 36, 37, 38)
 _STATE_SIZE = _ESTIMATE + len(ESTIMATE_FIELDS)
 (_EST_SIGMA_A, _EST_SIGMA_0, _EST_SIGMA_1, _EST_S0A0, _EST_SIGMA_B, _EST_Z_HAT, _EST_F_HAT,
  _EST_EPSILON, _EST_TRACE) = (ESTIMATE_FIELDS.index(name) for name in (
@@ -136,7 +142,9 @@ _STATE_SIZE = _ESTIMATE + len(ESTIMATE_FIELDS)
      'trace_gamma'))
 # Layout of the parameter vector (0 stands for an option that is off).
 (_SCALE, _SIGMA_2, _RHO, _ALPHA, _INFO, _DT, _TRACE_MAX, _OBSERVER_GAIN, _SIGMA_1_MIN,
- _SIGMA_1_MAX, _S0A0_MIN, _KNOWN_S0A0, _VOLTAGE_LAG, _LAG_DECAY) = (0, *range(5, 18))
+ _SIGMA_1_MAX, _S0A0_MIN, _KNOWN_S0A0, _VOLTAGE_LAG, _LAG_DECAY, _SIGMA_A_MAX, _SIGMA_0_MAX,
+ _SIGMA_B_MAX, _S0A0_MAX, _FORCE_MAX, _STROKE_RATE_MAX, _STROKE_ACCEL_MAX, _EPSILON_MAX) = (
+    0, *range(5, 26))
 
 
 @kernel(error_model='numpy')
@@ -184,16 +192,16 @@ def _project(theta_s, p):
     th = theta_s
     for i in range(5):
         th[i] /= p[_SCALE + i]
-    th[0] = max(th[0], 0.0)
-    th[1] = max(th[1], 0.0)
-    th[4] = max(th[4], 0.0)
+    th[0] = min(max(th[0], 0.0), p[_SIGMA_A_MAX])
+    th[1] = min(max(th[1], 0.0), p[_SIGMA_0_MAX])
+    th[4] = min(max(th[4], 0.0), p[_SIGMA_B_MAX])
     if p[_KNOWN_S0A0] > 0.0:
         th[2] = 0.0
         th[3] = min(max(th[3], p[_SIGMA_1_MIN]), p[_SIGMA_1_MAX])
     else:
         sigma_1 = min(max(th[3] - p[_SIGMA_2], p[_SIGMA_1_MIN]), p[_SIGMA_1_MAX])
         th[3] = p[_SIGMA_2] + sigma_1
-        th[2] = max(th[2], p[_S0A0_MIN] * sigma_1)
+        th[2] = min(max(th[2], p[_S0A0_MIN] * sigma_1), p[_S0A0_MAX] * sigma_1)
     for i in range(5):
         th[i] *= p[_SCALE + i]
 
@@ -257,25 +265,47 @@ def _observer(z_hat, rate_before, rate, s0a0, eps, observer_gain, dt):
     return z_hat * decay + drive / decay_rate * (1.0 - decay)
 
 
+@kernel
+def _reject(state):
+    """Count a rejected sample (the estimate is held); return False."""
+    state[_REJECTED] += 1.0
+    state[_GAP] += 1.0
+    return False
+
+
 @kernel(error_model='numpy')
 def identifier_update(state, p, sample):
     """
     Eqs. (8)-(13) and (9) for the sample at t_k, in place on the state; return if accepted.
 
     Uses the damper's stroke rate x'_k, the voltage applied over [t_k-1, t_k] and the
-    measured force f_k. A non-finite sample, or one whose update overflows, is rejected: the
-    state is left as it was (the last estimate held) and the rejection counted.
+    measured force f_k. A non-finite sample, one beyond the gates |f_k| <= force_max and
+    |x'_k| <= stroke_rate_max, or one whose update overflows, is rejected: the estimate is
+    held and the rejection counted; the observer (9) then spans the gap from the last accepted
+    sample to the next one. The output error the law (12) sees is clipped to
+    +-epsilon_max, which bounds the step one sample can make.
     """
     rate = sample[SAMPLE_RATE]
     force = sample[SAMPLE_FORCE]
     voltage = sample[SAMPLE_VOLTAGE]
     if not (np.isfinite(rate) and np.isfinite(force) and np.isfinite(voltage)):
-        state[_REJECTED] += 1.0
-        return False
+        return _reject(state)
+    force_gated = abs(force) > p[_FORCE_MAX]
+    # a stroke rate beyond the limit, or one that jumped faster than the stroke can accelerate
+    # from the last accepted sample (the allowance grows with the samples rejected since)
+    rate_gated = abs(rate) > p[_STROKE_RATE_MAX] or (
+        state[_SAMPLES] > 0.0 and abs(rate - state[_LAST_RATE])
+        > p[_STROKE_ACCEL_MAX] * p[_DT] * (1.0 + state[_GAP]))
+    if force_gated or rate_gated:
+        state[_FORCE_GATED] += force_gated
+        state[_RATE_GATED] += rate_gated
+        return _reject(state)
     z_hat = state[_Z_HAT]
+    eps_max = p[_EPSILON_MAX]
     if state[_SAMPLES] > 0.0:
+        held_eps = min(max(state[_ESTIMATE + _EST_EPSILON], -eps_max), eps_max)
         z_hat = _observer(z_hat, state[_LAST_RATE], rate, state[_ESTIMATE + _EST_S0A0],
-                          state[_ESTIMATE + _EST_EPSILON], p[_OBSERVER_GAIN], p[_DT])
+                          held_eps, p[_OBSERVER_GAIN], p[_DT] * (1.0 + state[_GAP]))
     regressor_voltage = state[_VOLTAGE] if p[_VOLTAGE_LAG] > 0.0 else voltage
     phi = np.empty(5)
     _regressor(z_hat, rate, regressor_voltage, p[_KNOWN_S0A0], phi)
@@ -287,14 +317,13 @@ def identifier_update(state, p, sample):
     gamma_s = state[_GAMMA_S:_GAMMA_S + 25].reshape((5, 5)).copy()
     for i in range(5):
         phi[i] /= p[_SCALE + i]
-    trace = _adapt(theta_s, gamma_s, phi, eps, p[_RHO], p[_ALPHA], p[_INFO], p[_DT],
-                   p[_TRACE_MAX])
+    trace = _adapt(theta_s, gamma_s, phi, min(max(eps, -eps_max), eps_max), p[_RHO],
+                   p[_ALPHA], p[_INFO], p[_DT], p[_TRACE_MAX])
     _project(theta_s, p)
     if not (np.isfinite(f_hat) and np.isfinite(eps) and np.isfinite(z_hat)
             and all_finite(theta_s) and all_finite(gamma_s)):
         # a finite but huge sample overflowed somewhere: reject it
-        state[_REJECTED] += 1.0
-        return False
+        return _reject(state)
     state[_THETA_S:_THETA_S + 5] = theta_s
     state[_GAMMA_S:_GAMMA_S + 25] = gamma_s.ravel()
     state[_Z_HAT] = z_hat
@@ -303,6 +332,7 @@ def identifier_update(state, p, sample):
     if p[_VOLTAGE_LAG] > 0.0:
         state[_VOLTAGE] = p[_LAG_DECAY] * state[_VOLTAGE] + (1.0 - p[_LAG_DECAY]) * voltage
     state[_SAMPLES] += 1.0
+    state[_GAP] = 0.0
     return True
 
 
@@ -316,14 +346,43 @@ class AdaptiveIdentifier:
     ``rho`` > 0 of (10); ``observer_gain`` L with 0 <= L <= 1/sigma_1_max (9);
     ``sigma_1_min``/``sigma_1_max`` bounds on sigma_1_hat; ``s0a0_min`` lower bound on
     (s0 a0)_hat; ``scale`` regressor scales; ``trace_max`` cap on trace(Gamma_s);
-    ``known_s0a0`` and ``voltage_lag`` as in the module doc. The defaults are the project's
-    one documented parameter set (config/paper_scenario.yaml repeats them).
+    ``known_s0a0`` and ``voltage_lag`` as in the module doc; the bounds, gates and error clip
+    of :attr:`PARAMETER_HELP`. The defaults are the project's one documented parameter set
+    (config/paper_scenario.yaml repeats them).
     """
+
+    #: What the robustness parameters mean (their ROS parameter descriptions). The defaults
+    #: derive from the nominal damper (:data:`dampers.PAPER_TRUE`, 0-2.25 V), whose largest
+    #: hysteretic force is (sigma_a + sigma_0 v_max) / (sigma_0 a_0) = 2450 N and which gives
+    #: 25 kN at 2 m/s and 2.25 V.
+    PARAMETER_HELP = {
+        'sigma_a_max': 'upper bound of sigma_a_hat = theta_1 (N/m, > 0; projection); default '
+                       'about 10 x the nominal 1.3e5',
+        'sigma_0_max': 'upper bound of sigma_0_hat = theta_2 (N/(m V), > 0; projection); '
+                       'default about 10 x the nominal 6.0e5',
+        'sigma_b_max': 'upper bound of sigma_b_hat = theta_5 (N s/(m V), > 0; projection); '
+                       'default about 10 x the nominal 4400',
+        's0a0_max': 'upper bound of (sigma_0 a_0)_hat (1/m, > s0a0_min; projection of theta_3 '
+                    'when known_s0a0 is 0); default 2 x the nominal 600',
+        'force_max': 'plausibility gate: a sample with |damper force| above it (N, > 0) is '
+                     'rejected and counted, the estimate held; default 2 x what the nominal '
+                     'damper gives at v_max and stroke_rate_max',
+        'stroke_rate_max': 'plausibility gate: a sample with |stroke rate| above it (m/s, > 0) '
+                           'is rejected and counted; default 5 x the fastest shipped run',
+        'stroke_accel_max': 'plausibility gate: a sample whose stroke rate differs from the '
+                            'last accepted one by more than this times the time between them '
+                            '(m/s^2, > 0) is rejected and counted; default 5 g',
+        'epsilon_max': 'bounded step: the output error (N, > 0) one sample feeds the law (12) '
+                       'and the observer (9) is clipped to +-epsilon_max; default a fifth of '
+                       "the nominal damper's 2450 N hysteretic force",
+    }
 
     def __init__(self, dt, sigma_2=440.0, theta_0=(0.0, 0.0, 0.0, 0.0, 0.0), gamma_0=1.0e4,
                  lambda_1=0.5, lambda_2=1.0, rho=1.0, observer_gain=0.0, sigma_1_min=10.0,
                  sigma_1_max=1.0e4, s0a0_min=50.0, scale=(1.0e-3, 1.0e-3, 1.0e-4, 0.1, 0.1),
-                 trace_max=1.0e6, known_s0a0=600.0, voltage_lag=0.0):
+                 trace_max=1.0e6, known_s0a0=600.0, voltage_lag=0.0, sigma_a_max=1.5e6,
+                 sigma_0_max=6.0e6, sigma_b_max=5.0e4, s0a0_max=1.2e3, force_max=5.0e4,
+                 stroke_rate_max=2.0, stroke_accel_max=50.0, epsilon_max=500.0):
         self.dt = check.positive('dt', dt)
         self.sigma_2 = check.non_negative('sigma_2', sigma_2)
         self.scale = check.positive_array('scale', scale, (5,))
@@ -340,6 +399,17 @@ class AdaptiveIdentifier:
         self.observer_gain = check.in_range('observer_gain', observer_gain, 0.0,
                                             1.0 / self.sigma_1_max)
         self.s0a0_min = check.positive('s0a0_min', s0a0_min)
+        self.s0a0_max = check.positive('s0a0_max', s0a0_max)
+        if self.s0a0_max <= self.s0a0_min:
+            raise check.ConfigError('s0a0_max must be > s0a0_min, got '
+                                    f'{s0a0_max!r} <= {s0a0_min!r}')
+        self.sigma_a_max = check.positive('sigma_a_max', sigma_a_max)
+        self.sigma_0_max = check.positive('sigma_0_max', sigma_0_max)
+        self.sigma_b_max = check.positive('sigma_b_max', sigma_b_max)
+        self.force_max = check.positive('force_max', force_max)
+        self.stroke_rate_max = check.positive('stroke_rate_max', stroke_rate_max)
+        self.stroke_accel_max = check.positive('stroke_accel_max', stroke_accel_max)
+        self.epsilon_max = check.positive('epsilon_max', epsilon_max)
         self.trace_max = check.positive('trace_max', trace_max)
         if np.trace(self.gamma_0) > self.trace_max:
             raise check.ConfigError('trace of gamma_0 must be <= trace_max')
@@ -356,7 +426,9 @@ class AdaptiveIdentifier:
         self._params = np.array([
             *self.scale, self.sigma_2, self.rho, alpha, info, self.dt, self.trace_max,
             self.observer_gain, self.sigma_1_min, self.sigma_1_max, self.s0a0_min, known_s0a0,
-            voltage_lag, lag_decay])
+            voltage_lag, lag_decay, self.sigma_a_max, self.sigma_0_max, self.sigma_b_max,
+            self.s0a0_max, self.force_max, self.stroke_rate_max, self.stroke_accel_max,
+            self.epsilon_max])
         self._state = np.zeros(_STATE_SIZE)
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
@@ -386,6 +458,14 @@ class AdaptiveIdentifier:
         'Return the filtered voltage of ``voltage_lag`` (V; 0 when the filter is off).')
 
     rejected = state_value(_REJECTED, int, 'Return the number of rejected samples.')
+
+    force_gated = state_value(
+        _FORCE_GATED, int, 'Return the number of samples rejected for |f| > force_max.')
+
+    stroke_rate_gated = state_value(
+        _RATE_GATED, int,
+        "Return the number of samples rejected for |x'| > stroke_rate_max or a jump of x' "
+        'beyond stroke_accel_max.')
 
     samples = state_value(_SAMPLES, int, 'Return the number of accepted samples.')
 

@@ -177,8 +177,8 @@ def kwargs_table(cls, prefix, skip=()):
     """
     Return one Param per keyword default of ``cls.__init__``.
 
-    Defaults of a ROS type keep it; a None default becomes a YAML string parameter whose
-    empty value means None (e.g. ``reference.theta_max: '[1e4, 1e4, 1e3, 1e3, 1e3]'``).
+    Defaults of a ROS type keep it, described by the class's ``PARAMETER_HELP`` entry if it has
+    one; a None default becomes a YAML string parameter whose empty value means None (e.g. ``reference.theta_max: '[1e4, 1e4, 1e3, 1e3, 1e3]'``).
     """
     rows = []
     for name, par in inspect.signature(cls.__init__).parameters.items():
@@ -193,7 +193,9 @@ def kwargs_table(cls, prefix, skip=()):
         default = _ros_default(par.default)
         if default is None:
             continue
-        rows.append(Param(full, default, f'{cls.__name__} argument {name} (see its docstring)'))
+        description = getattr(cls, 'PARAMETER_HELP', {}).get(
+            name, f'{cls.__name__} argument {name} (see its docstring)')
+        rows.append(Param(full, default, description))
     return rows
 
 

@@ -509,6 +509,7 @@ class SampleNode(Node):
         self.errors = 0
         self.last_sample_wall = None
         self.last_k = -1
+        self.sample_warning = None
         self._subs = []
         if sensors and self.params['sensor_bundle']:
             self._subscribe_bundle([t.name for t in sensors])
@@ -531,7 +532,11 @@ class SampleNode(Node):
         raise NotImplementedError
 
     def compute(self, k, meas, parts, held):
-        """Process sample k (publishing outputs stamped t_k); return True if it was valid."""
+        """
+        Process sample k (publishing outputs stamped t_k); return True if it was valid.
+
+        A valid sample the core refused in part sets ``sample_warning`` (reported as WARN).
+        """
         raise NotImplementedError
 
     # machinery ---------------------------------------------------------------------------
@@ -605,6 +610,7 @@ class SampleNode(Node):
             meas = T.measurement_from_values(self.sample_clock.t(k), parts)
             if meas is None:
                 reason = f'non-finite measurement at sample {k}: fail-safe'
+        self.sample_warning = None
         try:
             valid = self.compute(k, meas, parts, held) if reason is None else False
         except Exception as exc:  # noqa: B902 - a core failure must fail passive, not crash
@@ -613,7 +619,9 @@ class SampleNode(Node):
             reason = f'{type(exc).__name__} in {self.get_name()} at sample {k}: {exc}'
         diag = self.diag
         if valid:
-            if held:
+            if self.sample_warning is not None:
+                diag.report(WARN, self.sample_warning)
+            elif held:
                 diag.report(WARN, f'late input held ({", ".join(sorted(held))})')
             elif diag.level != OK or diag.reason != 'running':
                 diag.report(OK, 'running')

@@ -7,7 +7,10 @@ offline loop does and publishes ``DamperEstimate.as_vector()`` as a JointState n
 ``ESTIMATE_FIELDS`` (theta_hat_M, physical parameters, z_hat, f_hat, epsilon, trace Gamma),
 stamped t_k. The measurement carries the voltage the plant *applied* over [t_k-1, t_k]
 (``/damper/applied_voltage``), which is what the regressor needs. On a non-finite sample it
-publishes NaNs, so the inverse controller downstream falls to its fail-safe. It subscribes
+publishes NaNs, so the inverse controller downstream falls to its fail-safe. A finite sample
+beyond the identifier's plausibility gates (``identifier.force_max``, ``stroke_rate_max``,
+``stroke_accel_max``) is rejected by the core, which holds its estimate: the node publishes
+the held estimate, counts the rejection and reports it as WARN on /diagnostics. It subscribes
 only to the sensor topics the identifier reads: ``/structure/state`` (stroke rate),
 ``/damper/force`` and ``/damper/applied_voltage``.
 """
@@ -42,10 +45,28 @@ class DamperIdentifierNode(SampleNode):
         return builders.build_identifier(values, T.SampleClock.from_rate(values['rate_hz']).dt)
 
     def compute(self, k, meas, parts, held):
-        """Identify on sample k and publish the estimate stamped t_k."""
-        values = self.core.update(meas).as_vector().tolist()
+        """Identify on sample k and publish the estimate stamped t_k (held if gated)."""
+        core = self.core
+        gated = (core.force_gated, core.stroke_rate_gated)
+        values = core.update(meas).as_vector().tolist()
         self.pub.publish(self._encoder.encode(self.sample_clock.ns(k), values))
+        if core.force_gated != gated[0]:
+            self.sample_warning = (
+                f'implausible damper force {meas.force:.6g} N at sample {k} (identifier.'
+                f'force_max {core.force_max:g} N): rejected, estimate held')
+        elif core.stroke_rate_gated != gated[1]:
+            self.sample_warning = (
+                f'implausible stroke rate {meas.stroke_rate:.6g} m/s at sample {k} '
+                f'(identifier.stroke_rate_max {core.stroke_rate_max:g} m/s, stroke_accel_max '
+                f'{core.stroke_accel_max:g} m/s^2): rejected, estimate held')
         return True
+
+    def counters(self):
+        """Counters reported on /diagnostics, with the identifier's rejected samples."""
+        core = self.core
+        return dict(super().counters(), rejected=core.rejected,
+                    implausible_force=core.force_gated,
+                    implausible_stroke_rate=core.stroke_rate_gated)
 
     def on_invalid(self, k, parts):
         """Publish NaNs for sample k (downstream fails safe)."""
