@@ -13,7 +13,7 @@ from mr_adaptive_control.bag.shipped import section_3c_inputs
 from mr_adaptive_control.cli import run_scenario
 from mr_adaptive_control.core import metrics as met
 from mr_adaptive_control.core.dampers import BoucWenDamper, SpencerDamper
-from mr_adaptive_control.core.dampers import PaperDamper, prescribed_stroke_loop
+from mr_adaptive_control.core.dampers import PAPER_TRUE, PaperDamper, prescribed_stroke_loop
 from mr_adaptive_control.core.identifier import AdaptiveIdentifier
 from mr_adaptive_control.core.signals import Measurement
 
@@ -112,6 +112,31 @@ def test_section_3c_against_the_bouc_wen_damper_needs_the_voltage_lag():
     """Dyke 1996 Bouc-Wen damper: 0.24 without modelling its 50 1/s voltage filter, 0.065 with."""
     assert _fit_error(BoucWenDamper()) > 0.15
     assert _fit_error(BoucWenDamper(), voltage_lag=50.0) < 0.1
+
+
+@pytest.mark.parametrize('factors', [
+    {}, {'sigma_a': 1.4, 'sigma_0': 0.7, 'sigma_1': 1.3, 'sigma_b': 0.8, 'a_0': 1.2},
+    {'sigma_a': 0.7, 'sigma_0': 1.4, 'sigma_1': 0.7, 'sigma_b': 1.4, 'a_0': 0.7}])
+def test_section_3c_paper_literal_mode_stays_bounded(factors):
+    """
+    known_s0a0 = 0 on the nominal damper and two 0.7-1.4 x off: every estimate in its box.
+
+    It does not converge, and RMS eps may grow within the bounds (printed with ``pytest -s``).
+    """
+    damper = PaperDamper(**{name: value * factors.get(name, 1.0)
+                            for name, value in PAPER_TRUE.items()})
+    t, thetas, eps, forces, identifier = _section_3c(damper, known_s0a0=0.0)
+    s0a0 = thetas[:, 2] / (thetas[:, 3] - identifier.sigma_2)
+    first, last = (np.sqrt(np.mean(e ** 2)) for e in (eps[:500], eps[-1000:]))
+    print(f'paper-literal, El Centro velocity, damper x {factors}: RMS eps {first:.0f} N '
+          f'(first 0.5 s) -> {last:.0f} N (last 1 s); theta / truth '
+          f'{np.round(thetas[-1] / damper.theta, 2)}; sigma_0 a_0 <= {s0a0.max():.0f} 1/m')
+    assert np.all(thetas >= 0.0)
+    assert np.all(thetas[:, [0, 1, 4]] <= [identifier.sigma_a_max, identifier.sigma_0_max,
+                                          identifier.sigma_b_max])
+    assert np.all(thetas[:, 3] - identifier.sigma_2 <= identifier.sigma_1_max * (1 + 1e-12))
+    assert np.all(s0a0 <= identifier.s0a0_max * (1 + 1e-12))
+    assert np.abs(eps).max() < 2.0 * np.abs(forces).max()
 
 
 def test_appendix_kappa_condition_is_meaningless_in_physical_units():
