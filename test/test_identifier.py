@@ -390,7 +390,7 @@ def _shipped_bag_inputs():
 
 @pytest.fixture(scope='module')
 def glitch_sources(record_1ms):
-    """A simulated record (glitch at 3 s) and the shipped closed-loop bag (glitch at 2 s)."""
+    """Return a simulated record (glitch at 3 s) and the shipped bag (glitch at 2 s)."""
     _, rate, force, voltage = record_1ms
     return {'record': (lambda: AdaptiveIdentifier(1e-3), rate, force, voltage, 3000),
             'shipped bag': (*_shipped_bag_inputs(), 2000)}

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from test_identifier import stroke_record
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes.common import WARN
-from test_identifier import stroke_record
 
 N_FLOORS = 3
 DT_NS = 1_000_000
@@ -86,8 +86,8 @@ def test_glitching_force_and_stroke_rate_are_rejected_reported_and_harmless(cont
             for callback in (to_ident, to_inverse):
                 callback[T.STRUCTURE_STATE.name](state)
             to_ident[T.DAMPER_FORCE.name](_SCALAR.encode(ns, f))
-            to_inverse[T.FORCE_COMMAND.name](_SCALAR.encode(ns, 800.0 * math.sin(7.0 * k
-                                                                                  * 1e-3)))
+            fc = 800.0 * math.sin(7.0 * k * 1e-3)
+            to_inverse[T.FORCE_COMMAND.name](_SCALAR.encode(ns, fc))
             to_ident[T.APPLIED_VOLTAGE.name](_VOLTAGE.encode(ns, (voltage[k],)))
             theta[k] = ident.core.theta
             if kind is not None:

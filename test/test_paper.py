@@ -132,8 +132,8 @@ def test_section_3c_paper_literal_mode_stays_bounded(factors):
           f'(first 0.5 s) -> {last:.0f} N (last 1 s); theta / truth '
           f'{np.round(thetas[-1] / damper.theta, 2)}; sigma_0 a_0 <= {s0a0.max():.0f} 1/m')
     assert np.all(thetas >= 0.0)
-    assert np.all(thetas[:, [0, 1, 4]] <= [identifier.sigma_a_max, identifier.sigma_0_max,
-                                          identifier.sigma_b_max])
+    bounds = [identifier.sigma_a_max, identifier.sigma_0_max, identifier.sigma_b_max]
+    assert np.all(thetas[:, [0, 1, 4]] <= bounds)
     assert np.all(thetas[:, 3] - identifier.sigma_2 <= identifier.sigma_1_max * (1 + 1e-12))
     assert np.all(s0a0 <= identifier.s0a0_max * (1 + 1e-12))
     assert np.abs(eps).max() < 2.0 * np.abs(forces).max()

@@ -178,7 +178,8 @@ def kwargs_table(cls, prefix, skip=()):
     Return one Param per keyword default of ``cls.__init__``.
 
     Defaults of a ROS type keep it, described by the class's ``PARAMETER_HELP`` entry if it has
-    one; a None default becomes a YAML string parameter whose empty value means None (e.g. ``reference.theta_max: '[1e4, 1e4, 1e3, 1e3, 1e3]'``).
+    one; a None default becomes a YAML string parameter whose empty value means None (e.g.
+    ``reference.theta_max: '[1e4, 1e4, 1e3, 1e3, 1e3]'``).
     """
     rows = []
     for name, par in inspect.signature(cls.__init__).parameters.items():
