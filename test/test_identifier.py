@@ -229,7 +229,7 @@ def test_paper_literal_mode_stays_bounded_but_does_not_converge(record_1ms):
     known_s0a0 = 0 (sigma_0 a_0 identified as in the paper): bounded, finite, not within 5 %.
 
     Measured after 6 s on this excitation (printed with ``pytest -s``): relative errors about
-    (0.01, 0.01, 2.4, 1.4, 0.00) for theta_1..theta_5: theta_3 = s0 s1 a0 and theta_4 =
+    (0.01, 0.10, 2.8, 1.7, 0.04) for theta_1..theta_5: theta_3 = s0 s1 a0 and theta_4 =
     s1 + s2 settle on a wrong pair; the README reports it does not converge.
     """
     ident = AdaptiveIdentifier(1e-3, known_s0a0=0.0)
@@ -241,10 +241,10 @@ def test_paper_literal_mode_stays_bounded_but_does_not_converge(record_1ms):
     print('paper-literal identifier, relative errors after 6 s:', np.round(final, 2))
     assert final.max() > 0.05                 # it has not converged
     assert final.max() < 100.0                # but it has not run away either
-    # projection keeps the assumptions: sigma_1 in bounds, sigma_0 a_0 >= s0a0_min
+    # projection keeps the assumptions: sigma_1 and sigma_0 a_0 in bounds
     est = ident.estimate
     assert ident.sigma_1_min <= est.sigma_1 <= ident.sigma_1_max
-    assert est.s0a0 >= ident.s0a0_min * (1.0 - 1e-12)
+    assert ident.s0a0_min * (1.0 - 1e-12) <= est.s0a0 <= ident.s0a0_max * (1.0 + 1e-12)
     assert np.all(theta[:, [0, 1, 4]] >= 0.0)
 
 
@@ -294,6 +294,10 @@ def test_telemetry_names_the_estimate(record_1ms):
     ({'sigma_1_max': 5.0}, 'sigma_1_max'), ({'s0a0_min': 0.0}, 's0a0_min'),
     ({'trace_max': 1.0}, 'trace'), ({'known_s0a0': -600.0}, 'known_s0a0'),
     ({'scale': (1.0, 1.0, 0.0, 1.0, 1.0)}, 'scale'),
+    ({'s0a0_max': 50.0}, 's0a0_max'), ({'sigma_a_max': 0.0}, 'sigma_a_max'),
+    ({'sigma_0_max': -1.0}, 'sigma_0_max'), ({'sigma_b_max': math.nan}, 'sigma_b_max'),
+    ({'force_max': 0.0}, 'force_max'), ({'stroke_rate_max': -1.0}, 'stroke_rate_max'),
+    ({'stroke_accel_max': math.inf}, 'stroke_accel_max'), ({'epsilon_max': 0.0}, 'epsilon_max'),
 ])
 def test_constructor_validation(kwargs, name):
     """Each bad parameter raises ConfigError naming it."""
