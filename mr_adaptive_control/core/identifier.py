@@ -279,8 +279,9 @@ def identifier_update(state, p, sample):
     Eqs. (8)-(13) and (9) for the sample at t_k, in place on the state; return if accepted.
 
     Uses the damper's stroke rate x'_k, the voltage applied over [t_k-1, t_k] and the
-    measured force f_k. A non-finite sample, one beyond the gates |f_k| <= force_max and
-    |x'_k| <= stroke_rate_max, or one whose update overflows, is rejected: the estimate is
+    measured force f_k. A non-finite sample, one beyond the gates |f_k| <= force_max,
+    |x'_k| <= stroke_rate_max and |x'_k - x'_last| <= stroke_accel_max (t_k - t_last) (last:
+    the last accepted sample), or one whose update overflows, is rejected: the estimate is
     held and the rejection counted; the observer (9) then spans the gap from the last accepted
     sample to the next one. The output error the law (12) sees is clipped to
     +-epsilon_max, which bounds the step one sample can make.
