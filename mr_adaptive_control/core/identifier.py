@@ -349,7 +349,7 @@ class AdaptiveIdentifier:
     (s0 a0)_hat; ``scale`` regressor scales; ``trace_max`` cap on trace(Gamma_s);
     ``known_s0a0`` and ``voltage_lag`` as in the module doc; the bounds, gates and error clip
     of :attr:`PARAMETER_HELP`. The defaults are the project's one documented parameter set
-    (config/paper_scenario.yaml repeats them).
+    (the identifier node declares them as its ROS parameter defaults).
     """
 
     #: What the robustness parameters mean (their ROS parameter descriptions). The defaults
