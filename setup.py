@@ -40,18 +40,20 @@ setup(
     description='Fully adaptive semi-active MR-damper vibration control on ROS 2.',
     license='Apache-2.0',
     tests_require=['pytest'],
+    # every executable starts in nodes/process.py, which handles SIGINT/SIGTERM before the
+    # heavy imports of the module it then runs
     entry_points={
         'console_scripts': [
-            'mrac = mr_adaptive_control.cli:main',
-            'plant = mr_adaptive_control.nodes.plant:main',
-            'damper_identifier = mr_adaptive_control.nodes.damper_identifier:main',
-            'inverse_controller = mr_adaptive_control.nodes.inverse_controller:main',
-            'reference_controller = mr_adaptive_control.nodes.reference_controller:main',
-            'lqg_controller = mr_adaptive_control.nodes.lqg_controller:main',
-            'constant_voltage = mr_adaptive_control.nodes.constant_voltage:main',
-            'graph = mr_adaptive_control.nodes.graph:main',
-            'recorder = mr_adaptive_control.nodes.recorder:main',
-            'replay = mr_adaptive_control.nodes.replay:main',
+            'mrac = mr_adaptive_control.nodes.process:mrac',
+            'plant = mr_adaptive_control.nodes.process:plant',
+            'damper_identifier = mr_adaptive_control.nodes.process:damper_identifier',
+            'inverse_controller = mr_adaptive_control.nodes.process:inverse_controller',
+            'reference_controller = mr_adaptive_control.nodes.process:reference_controller',
+            'lqg_controller = mr_adaptive_control.nodes.process:lqg_controller',
+            'constant_voltage = mr_adaptive_control.nodes.process:constant_voltage',
+            'graph = mr_adaptive_control.nodes.process:graph',
+            'recorder = mr_adaptive_control.nodes.process:recorder',
+            'replay = mr_adaptive_control.nodes.process:replay',
         ],
     },
 )

@@ -45,7 +45,6 @@ from dataclasses import dataclass
 import gc
 import math
 import os
-import signal
 import sys
 import time
 
@@ -61,7 +60,7 @@ from rclpy.parameter import Parameter
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes import intra
+from mr_adaptive_control.nodes import intra, process
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -683,17 +682,6 @@ def make_executor(context=None):
     return SingleThreadedExecutor(context=context)
 
 
-class _StopRequest:
-    """Set by SIGINT/SIGTERM; the spin loop ends at its next turn (never inside a callback)."""
-
-    requested = False
-
-    @classmethod
-    def handler(cls, signum, frame):
-        """Record the request."""
-        cls.requested = True
-
-
 def check_params_files(args):
     """
     Return None, or one line naming the first ``--params-file`` that is missing or not YAML.
@@ -742,49 +730,61 @@ def run_nodes(factories, args=None, prog=None):
     """
     Create the nodes of ``factories`` (callables taking no argument) and spin them.
 
-    Returns the process exit code: 0 on SIGINT/SIGTERM or when a node asks to finish, 2 on an
-    invalid configuration (one line on stderr, no traceback).
+    Returns the process exit code: 0 on SIGINT/SIGTERM (at any moment, start-up included: see
+    ``nodes/process.py``) or when a node asks to finish, 2 on an invalid configuration (one
+    line on stderr, no traceback).
     """
     prog = prog or os.path.basename(sys.argv[0])
     args = sys.argv if args is None else args
+    previous = process.install()
+    try:
+        return _run_nodes(factories, args, prog)
+    except BaseException:
+        if process.requested():                 # StopRequested, or what it broke on its way
+            return 0
+        raise
+    finally:
+        process.restore(previous)
+
+
+def _run_nodes(factories, args, prog):
     problem = check_params_files(list(args))
     if problem:
         print(f'{prog}: invalid configuration: {problem}', file=sys.stderr)
         return 2
-    _StopRequest.requested = False
-    signal.signal(signal.SIGINT, _StopRequest.handler)
-    signal.signal(signal.SIGTERM, _StopRequest.handler)
     real_time_priority()
-    try:
-        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: B902 - bad --ros-args etc.
-        print(f'{prog}: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
-        return 2
     nodes = []
     executor = None
     code = 0
     try:
+        try:
+            rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        except Exception as exc:  # noqa: B902 - bad --ros-args etc.
+            print(f'{prog}: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
+            return 2
         for factory in factories:
+            if process.requested():
+                return 0
             nodes.append(factory())
         executor = make_executor()
         for node in nodes:
             executor.add_node(node)
         gc.collect()
         gc.freeze()
-        while (rclpy.ok() and not _StopRequest.requested
+        process.quiet()
+        while (rclpy.ok() and not process.requested()
                and not any(getattr(n, 'finished_and_exit', False) for n in nodes)):
             executor.spin_once(timeout_sec=0.1)
-    except KeyboardInterrupt:
-        code = 0
     except ConfigError as exc:
-        print(f'{prog}: invalid configuration: {exc}', file=sys.stderr)
-        code = 2
+        if not process.requested():
+            print(f'{prog}: invalid configuration: {exc}', file=sys.stderr)
+            code = 2
     except (ParameterException, ValueError, TypeError) as exc:
-        print(f'{prog}: invalid configuration: {exc}'.splitlines()[0], file=sys.stderr)
-        code = 2
+        if not process.requested():
+            print(f'{prog}: invalid configuration: {exc}'.splitlines()[0], file=sys.stderr)
+            code = 2
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        process.quiet()
         if executor is not None:
             try:
                 executor.shutdown(timeout_sec=1.0)

@@ -37,7 +37,7 @@ from mr_adaptive_control import __version__
 from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes import intra
+from mr_adaptive_control.nodes import intra, process
 
 DEFAULT_QUEUE_DEPTH = 0
 #: Seconds between chunk closes at most (plus a quarter for the timer): SIGKILL loses < 1 s.
@@ -99,8 +99,12 @@ class RecorderNode(Node):
     """Record topics into a bag; constructor keywords override the ROS parameters."""
 
     def __init__(self, node_name='recorder', *, out=None, topics=None, custom_data=None,
-                 **kwargs):
-        """Declare parameters, open the bag and subscribe (``kwargs`` go to ``Node``)."""
+                 stop=None, **kwargs):
+        """
+        Declare parameters, open the bag and subscribe (``kwargs`` go to ``Node``).
+
+        ``stop()`` true ends the wait for topics outside the contract to appear.
+        """
         super().__init__(node_name, **kwargs)
         declare = self.declare_parameter
         p_out = declare('out', '').value
@@ -127,7 +131,7 @@ class RecorderNode(Node):
         if flush_interval <= 0 or depth < 0 or max_size < 0 or max_duration < 0:
             raise RecorderError('flush_interval must be > 0, queue_depth >= 0,'
                                 ' max_bag_size and max_bag_duration >= 0')
-        selected = self._select(names)
+        selected = self._select(names, stop or (lambda: False))
         try:
             self.writer = BagWriter(out, compression=compression, flush_interval=flush_interval,
                                     custom_data=data, max_bytes=max_size,
@@ -138,13 +142,17 @@ class RecorderNode(Node):
         self._sim = self.get_parameter('use_sim_time').value
         self.received = {}
         self._raw_subscriptions = []
-        for name, type_name, qos, offers in selected:
-            self._subscribe(name, type_name, qos, depth, offers)
+        try:
+            for name, type_name, qos, offers in selected:
+                self._subscribe(name, type_name, qos, depth, offers)
+        except BaseException:
+            self.writer.close()                 # a finalised bag, never a half-written one
+            raise
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(flush_interval / 4, self._tick, clock=steady)
         self.get_logger().info(f'recording {len(selected)} topics to {self.path}')
 
-    def _select(self, names):
+    def _select(self, names, stop):
         """Return ``(name, type, qos)`` for each requested topic (default: the contract)."""
         qos = self._contract_qos
         if not names:
@@ -157,7 +165,7 @@ class RecorderNode(Node):
                 chosen.append((_relative(topic), topic.type, qos(topic), [qos(topic)]))
                 continue
             if graph is None:
-                graph = dict(self._wait_for_graph(names))
+                graph = dict(self._wait_for_graph(names, stop))
             types = graph.get(name)
             if not types:
                 raise RecorderError(f'topic {name} is not in the contract and not in the graph')
@@ -169,14 +177,14 @@ class RecorderNode(Node):
         """Return the QoS the graph offers on contract ``topic`` (``sample_reliability``)."""
         return contract.sample_qos(topic, self._reliability)
 
-    def _wait_for_graph(self, names, timeout=5.0):
+    def _wait_for_graph(self, names, stop, timeout=5.0):
         """Return the graph's topic names and types, waiting up to ``timeout`` for ``names``."""
         deadline = time.monotonic() + timeout
         while True:
             found = self.get_topic_names_and_types()
             known = {n for n, _ in found}
             if all(n in known or _contract_topic(n) for n in names) or (
-                    time.monotonic() > deadline):
+                    time.monotonic() > deadline) or stop():
                 return found
             time.sleep(0.05)
 
@@ -286,35 +294,40 @@ def main(args=None):
     """Run the recorder as a process; exit 0 on SIGINT/SIGTERM, 2 on a bad configuration."""
     from mr_adaptive_control.nodes.common import make_executor
     args = sys.argv if args is None else args
-    stopped = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopped.append(1))
-    try:
-        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: B902 - bad --ros-args
-        print(f'recorder: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
-        return 2
+    previous = process.install()
     node = None
     executor = None
     code = 0
     try:
-        node = RecorderNode()
+        try:
+            rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        except Exception as exc:  # noqa: B902 - bad --ros-args
+            print(f'recorder: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
+            return 2
+        # the bag is opened now: from here a signal must not cut its writing short
+        process.quiet()
+        node = RecorderNode(stop=process.requested)
         executor = make_executor()
         executor.add_node(node)
-        while not stopped and rclpy.ok():
+        while not process.requested() and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
         _drain(executor)
         node.close()
+    except KeyboardInterrupt:                   # process.StopRequested in rclpy.init
+        code = 0
     except (RecorderError, ParameterException, ValueError, TypeError) as exc:
-        print(f'recorder: {exc}'.splitlines()[0], file=sys.stderr)
-        code = 2
+        if not process.requested():         # stopped while waiting for topics: not an error
+            print(f'recorder: {exc}'.splitlines()[0], file=sys.stderr)
+            code = 2
     finally:
+        process.quiet()
         if node is not None:
             node.destroy_node()
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if rclpy.ok():
             rclpy.shutdown()
+        process.restore(previous)
     return code
 
 

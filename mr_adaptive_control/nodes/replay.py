@@ -34,6 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.bag.writer import header_stamp_ns
+from mr_adaptive_control.nodes import process
 from mr_adaptive_control.nodes.recorder import declare_number, message_class, RecorderError
 
 REPLAY_DEPTH = 1000
@@ -96,10 +97,10 @@ class _Pacer:
         if stamp is not None and (self.latest is None or stamp > self.latest):
             self.latest = stamp
 
-    def wait(self, stamp):
+    def wait(self, stamp, stopped):
         """Spin until the pace topic reached ``stamp`` (at most ``timeout`` s, then warn)."""
         end = time.monotonic() + self.timeout
-        while self.latest is None or self.latest < stamp:
+        while (self.latest is None or self.latest < stamp) and not stopped.is_set():
             if time.monotonic() > end:
                 self.timeouts += 1
                 if self.timeouts == 1:
@@ -164,10 +165,12 @@ class Player:
         self.counts = {self.output[n]: 0 for n in self.publishers}
         self.pacer = _Pacer(node, pace_topic, pace_timeout, self.warn) if pace_topic else None
         self._stopped = False
+        self._wake = threading.Event()
 
     def stop(self):
-        """Ask ``run`` to return before the next message."""
+        """Ask ``run`` to return before the next message (a wait for the next one ends)."""
         self._stopped = True
+        self._wake.set()
 
     def _publish_clock(self, stamp_ns):
         """Publish ``/clock`` = ``stamp_ns``."""
@@ -199,7 +202,8 @@ class Player:
             played = self._play_once(begin, names)
             if not self.loop or not played:
                 break
-        self._settle()
+        if not self._stopped:
+            self._settle()
         return self.counts
 
     def _play_once(self, begin, names):
@@ -215,7 +219,7 @@ class Player:
                 break
             if pacer is not None:
                 if group is not None and publish_time > group:
-                    pacer.wait(group)
+                    pacer.wait(group, self._wake)
                 group = publish_time
                 if self.clock_pub is not None and (last_clock is None or log_time > last_clock):
                     self._publish_clock(log_time)
@@ -226,12 +230,12 @@ class Player:
                     last_clock = self._clock_until(last_clock, log_time, begin, t0, due)
                 delay = due - time.monotonic()
                 if delay > 0:
-                    time.sleep(delay)
+                    self._wake.wait(delay)
             self.publishers[topic].publish(bytes(data))
             self.counts[self.output[topic]] += 1
             played += 1
         if pacer is not None and group is not None:
-            pacer.wait(group)
+            pacer.wait(group, self._wake)
         return played
 
     def _clock_until(self, last_clock, log_time, begin, t0, due):
@@ -243,14 +247,14 @@ class Player:
         while tick < log_time and not self._stopped:
             delay = t0 + (tick - begin) / 1e9 / self.rate - time.monotonic()
             if delay > 0:
-                time.sleep(delay)
+                self._wake.wait(delay)
             self._publish_clock(tick)
             last_clock = tick
             tick += self.clock_period
         if log_time > last_clock:
             delay = due - time.monotonic()
             if delay > 0:
-                time.sleep(delay)
+                self._wake.wait(delay)
             self._publish_clock(log_time)
             last_clock = log_time
         return last_clock
@@ -300,14 +304,16 @@ def replay(bag_path, rate=1.0, start=0.0, topics=None, remap=None, loop=False, c
 def main(args=None):
     """Run ``replay`` with ROS parameters (bag, rate, start, topics, remap, loop, clock...)."""
     args = sys.argv if args is None else args
-    try:
-        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: B902 - bad --ros-args
-        print(f'replay: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
-        return 2
-    node = rclpy.create_node('replay')
+    previous = process.install()
+    node = None
     code = 0
     try:
+        try:
+            rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        except Exception as exc:  # noqa: B902 - bad --ros-args
+            print(f'replay: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
+            return 2
+        node = rclpy.create_node('replay')
         declare = node.declare_parameter
         bag = declare('bag', '').value
         if not bag:
@@ -322,18 +328,22 @@ def main(args=None):
             pace_topic=declare('pace_topic', '').value or None,
             pace_timeout=declare_number(node, 'pace_timeout', 2.0),
             warn=lambda text: print(f'replay: warning: {text}', file=sys.stderr))
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: player.stop())
+        process.quiet(on_stop=player.stop)
         counts = player.run()
         node.get_logger().info(f'replayed {sum(counts.values())} messages')
+    except KeyboardInterrupt:                   # process.StopRequested while starting
+        code = 0
     except (ReplayError, BagError, RecorderError, ParameterException, ValueError,
             TypeError) as exc:
         print(f'replay: {exc}'.splitlines()[0], file=sys.stderr)
         code = 2
     finally:
-        node.destroy_node()
+        process.quiet()
+        if node is not None:
+            node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        process.restore(previous)
     return code
 
 
