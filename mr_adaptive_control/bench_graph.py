@@ -531,7 +531,10 @@ def _measured_window(graph, seconds, rate, pids=None):
         result['cpu'] = {'plant (bench process)': cpu / seconds}
         result['cpu'].update({name: _cpu_share(pid, cpu0[name], seconds)
                               for name, pid in pids.items()})
-    result['late_share'] = _late_share(before, dict(plant.counters()))
+    after = dict(plant.counters())
+    result['late_share'] = _late_share(before, after)
+    for key in ('skipped_periods', 'overruns'):         # real time not kept by the plant
+        result[key] = after[key] - before[key]
     return result
 
 

@@ -21,7 +21,9 @@ the controllers then read (the five topics are written to DDS only if something 
 - Real time: a steady-clock timer at ``rate_hz`` steps the plant. The voltage of sample k is
   used if it has arrived; otherwise the newest one is held (late, counted) for up to
   ``timeout_periods`` samples, then the fail-safe voltage is applied (ERROR). Arrival latency
-  (publish of sample k -> voltage stamped t_k) is recorded per sample.
+  (publish of sample k -> voltage stamped t_k) is recorded per sample. Periods the timer
+  skipped (``skipped_periods``) and ticks longer than a period (``overruns``) are counted and
+  reported on ``/diagnostics`` with a WARN that lasts at least one diagnostics period.
 - With ``duration`` > 0 the plant publishes samples 0..N (N = duration/dt; sample N closes the
   record of applied voltages) and then stops; ``finished`` turns true.
 - Start: with ``autostart`` the plant starts once ``/damper/voltage`` has a publisher and
@@ -107,11 +109,22 @@ class PlantNode(Node):
         self._sent_wall = 0.0
         self._match_since = None
         self._steady = steady
+        # real time kept? ticks since the first one against wall periods since then
+        self.skipped_periods = 0
+        self.overruns = 0
+        self.longest_tick = 0.0
+        self._first_tick = None
+        self._ticks = 0
+        self._missed_until = -math.inf
+        self._missed_reason = (f'real time not kept at {self.params["rate_hz"]:g} Hz '
+                               f'(skipped_periods, overruns)')
         if self.lockstep:
             self._timer = intra.timer(self, min(0.05, self.params['lockstep_timeout'] / 4),
                                       self._lockstep_watch, steady)
         else:
-            self._timer = intra.timer(self, self.sample_clock.dt, self._tick, steady)
+            self._timer = self.create_timer(self.sample_clock.dt,
+                                            self._timed(intra.delivering(self, self._tick)),
+                                            clock=steady)
         self._start_timer = (intra.timer(self, 0.02, self._try_autostart, steady)
                              if self.params['autostart'] else None)
         self.diag.report(OK, 'waiting to start')
@@ -225,6 +238,53 @@ class PlantNode(Node):
                              f'{self.params["lockstep_timeout"]} s: fail-safe applied')
             self._step(self.params['fail_safe_voltage'])
 
+    def _timed(self, tick):
+        """
+        Return ``tick`` counting the periods real time did not keep.
+
+        The steady timer does not catch up: a period whose tick could not run is skipped, so
+        the wall periods since the first tick minus the ticks since then are the skipped
+        periods (rounded: jitter below half a period is no skip). A tick whose callback
+        (step, publication and, composed, the intra-process deliveries it caused) took longer
+        than a period is an overrun. Either one turns the status to WARN.
+        """
+        dt = self.sample_clock.dt
+        monotonic = time.monotonic
+
+        def timed():
+            if not self.started or self.finished:
+                return
+            begin = monotonic()
+            if self._first_tick is None:
+                self._first_tick = begin
+            else:
+                self._ticks += 1
+                skipped = int((begin - self._first_tick) / dt + 0.5) - self._ticks
+                if skipped > self.skipped_periods:
+                    self.skipped_periods = skipped
+                    self._real_time_missed()
+            tick()
+            took = monotonic() - begin
+            if took > dt:
+                self.overruns += 1
+                self._real_time_missed()
+            if took > self.longest_tick:
+                self.longest_tick = took
+        return timed
+
+    def _real_time_missed(self):
+        """WARN for at least one diagnostics period from now (unless something is worse)."""
+        self._missed_until = time.monotonic() + self.params['diagnostics_period']
+        if self.diag.level <= WARN:
+            self.diag.report(WARN, self._missed_reason)
+
+    def _report_running(self):
+        """Report OK, or the real-time WARN while it stands."""
+        if time.monotonic() < self._missed_until:
+            self.diag.report(WARN, self._missed_reason)
+        else:
+            self.diag.report(OK, 'running')
+
     def _tick(self):
         if not self.started or self.finished:
             return
@@ -233,7 +293,7 @@ class PlantNode(Node):
             value = self.received[k]
             self.on_time += 1
             if self.diag.level != OK:
-                self.diag.report(OK, 'running')
+                self._report_running()
         else:
             latest = self.latest_voltage
             if latest is not None and k - latest[0] <= self.timeout_periods:
@@ -253,7 +313,9 @@ class PlantNode(Node):
         return {'k': self.plant.k, 'on_time': self.on_time, 'late': self.late,
                 'held': self.held, 'timeouts': self.timeouts,
                 'fail_safe_samples': self.fail_safe_samples, 'off_grid_or_future': self.future,
-                'rejected_voltages': self.plant.rejected_voltages}
+                'rejected_voltages': self.plant.rejected_voltages,
+                'skipped_periods': self.skipped_periods, 'overruns': self.overruns,
+                'longest_tick_ms': round(self.longest_tick * 1e3, 3)}
 
     def destroy_node(self):
         """Leave the intra-process registry, then destroy the node."""
