@@ -8,6 +8,8 @@ topics of the contract stamped t_k = k dt (``/ground/acceleration``, ``/structur
 10 ms; 0: every sample). No node computes with ROS time (every output carries the stamp of
 its sample), so /clock only serves ROS tools and the nodes' log and diagnostics stamps, and
 a /clock per sample would cost the graph a publish and one take per ``use_sim_time`` node.
+The plant is the time source, so in lockstep its own ROS clock is simulated time too, set to
+t_k as it publishes sample k: its ``/diagnostics`` share the time base of everything else.
 The voltage on ``/damper/voltage`` stamped t_k is what the plant applies over [t_k, t_k+1]
 (clipped into [0, v_max] by the core). Sensor messages go out as CDR packed by
 ``topics.MeasurementEncoder``; the voltage is taken raw and unpacked. With ``sensor_bundle``
@@ -37,6 +39,8 @@ import time
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.time import Time
+from rclpy.time_source import TimeSource
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mr_adaptive_control import topics as T
@@ -79,8 +83,13 @@ class PlantNode(Node):
         self._sensor_pubs = tuple(self.pubs[topic.name] for topic in T.MEASUREMENT_TOPICS)
         self._bundle_pub = self.pubs.get(T.STRUCTURE_MEASUREMENT.name)
         self._encoder = T.MeasurementEncoder(self.plant.structure.n)
-        self.clock_pub = (self.create_publisher(ClockMsg, T.CLOCK.name, T.CLOCK.qos)
-                          if self.lockstep else None)
+        self.clock_pub = None
+        if self.lockstep:
+            self.clock_pub = self.create_publisher(ClockMsg, T.CLOCK.name, T.CLOCK.qos)
+            # a time source without a node (no /clock subscription): the clock reads what is set
+            source = TimeSource()
+            source.attach_clock(self.get_clock())
+            source.ros_time_is_active = True
         self._clock_every = max(1, round(self.params['clock_period'] / self.sample_clock.dt))
         self._decode_voltage = T.JointStateDecoder().decode
         self.voltage_sub = intra.subscribe(self, T.message_class(T.VOLTAGE),
@@ -161,8 +170,10 @@ class PlantNode(Node):
     def _publish_sample(self):
         k = self.plant.k
         ns = self.sample_clock.ns(k)
-        if self.clock_pub is not None and k % self._clock_every == 0:
-            self.clock_pub.publish(T.encode_clock(ns))
+        if self.clock_pub is not None:
+            self.get_clock().set_ros_time_override(Time(nanoseconds=ns))
+            if k % self._clock_every == 0:
+                self.clock_pub.publish(T.encode_clock(ns))
         meas = self.plant.measure()
         payloads = self._encoder.encode(ns, meas)
         now = time.monotonic()

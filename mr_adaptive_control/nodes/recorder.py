@@ -5,9 +5,10 @@ Design note: one raw subscription per topic (``raw=True``: the callback gets the
 bytes, nothing is deserialised) with the contract's reliability and durability (for a topic
 outside the contract, one compatible with every publisher found in the graph) and history
 KEEP_ALL (``queue_depth`` 0, the default; > 0 for KEEP_LAST of that depth), so a scheduling
-stall of this process makes the reader queue grow instead of dropping samples. Log time is the
-node's clock at receipt (``time.time_ns()`` in real time, the ROS clock under ``use_sim_time``);
-publish time is the message's header stamp (``bag.writer.header_stamp_ns``). A steady-clock timer
+stall of this process makes the reader queue grow instead of dropping samples. Log and
+publish time are the sample's time, in one time base per bag (:class:`LogTimes`): under
+``use_sim_time`` the message's header stamp, in real time the wall clock at receipt; log
+times never decrease. A steady-clock timer
 closes the open MCAP chunk at least every ``flush_interval`` seconds, which bounds what SIGKILL
 can lose. ``close()`` finalises the bag (summary, ``metadata.yaml``) and returns the per-topic
 counts; ``main`` stops on SIGINT/SIGTERM, drains what is still queued for ``drain_time`` seconds
@@ -18,7 +19,9 @@ context=ctx)`` (or the same settings as ROS parameter overrides) added to any ex
 ``node.close()`` or ``node.destroy_node()``; or ``record(...)``, which runs its own context.
 """
 
+import heapq
 import importlib
+import itertools
 import json
 import os
 import signal
@@ -35,7 +38,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from mr_adaptive_control import __version__
 from mr_adaptive_control import topics as contract
-from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
+from mr_adaptive_control.bag import msgdefs
+from mr_adaptive_control.bag.writer import BagWriteError, BagWriter, header_stamp_ns
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes import intra
 
@@ -95,6 +99,84 @@ def _compatible_qos(offers):
     return qos
 
 
+#: A header stamp further than this from the recorder's clock (ns) is not the sample's time.
+STAMP_TRUST_NS = 1_000_000_000
+#: Simulated time (ns) a message waits for messages of earlier samples that arrive after it.
+REORDER_NS = 50_000_000
+
+
+class LogTimeline:
+    """
+    Give each message its log and publish time (ns) and write it, in order, with ``write``.
+
+    ``write(name, data, log_time, publish_time)`` is ``BagWriter.write``. Real time (``sim`` false): both are ``clock_ns()`` at receipt, and the message is written
+    at once. Simulated time: both are the message's header stamp, the sample's exact time
+    (the sim clock only advances with each ``/clock``); a stamp more than
+    :data:`STAMP_TRUST_NS` from the clock (another time base, a glitch) and a type without a
+    stamp get the clock instead. Messages from several publishers arrive a little out of
+    sample order (``/clock`` and ``/diagnostics`` take another path than the samples), so
+    they wait until the newest sample is :data:`REORDER_NS` past them (or :meth:`release`)
+    and are written in sample order. A log time that would still go back is held at the last
+    one, so log times never decrease; a clock that went back by more than
+    :data:`STAMP_TRUST_NS` (a restarted simulation, a stepped wall clock) is followed.
+    """
+
+    def __init__(self, clock_ns, sim, write):
+        self._clock_ns = clock_ns
+        self._sim = bool(sim)
+        self._write = write
+        self._pending = []
+        self._order = itertools.count()
+        self._newest = None
+        self._arrived = False
+        self.last = None
+
+    def put(self, name, data, stamped):
+        """Take one serialized message of topic ``name`` (``stamped``: its type has a stamp)."""
+        now = self._clock_ns()
+        if not self._sim:
+            self._emit(name, data, now, now)
+            return
+        sample = now
+        if stamped:
+            stamp = header_stamp_ns(data)
+            if stamp is not None and abs(stamp - now) <= STAMP_TRUST_NS:
+                sample = stamp
+        newest = self._newest
+        if newest is not None and newest - now > STAMP_TRUST_NS:
+            self.release()
+            newest = None
+        if newest is None or sample > newest:
+            newest = self._newest = sample
+        heapq.heappush(self._pending, (sample, next(self._order), name, data))
+        self._arrived = True
+        self.release(newest - REORDER_NS)
+
+    def tick(self):
+        """Write every waiting message if none arrived since the last tick (a run paused)."""
+        if not self._arrived:
+            self.release()
+        self._arrived = False
+
+    def release(self, until=None):
+        """Write the waiting messages of samples up to ``until`` ns (None: all), in order."""
+        pending = self._pending
+        if not pending:
+            return
+        now = self._clock_ns()
+        while pending and (until is None or pending[0][0] <= until):
+            sample, _, name, data = heapq.heappop(pending)
+            self._emit(name, data, sample, now)
+
+    def _emit(self, name, data, sample, now):
+        last = self.last
+        log = sample
+        if last is not None and sample < last and last - now <= STAMP_TRUST_NS:
+            log = last
+        self.last = log
+        self._write(name, data, log, sample)
+
+
 class RecorderNode(Node):
     """Record topics into a bag; constructor keywords override the ROS parameters."""
 
@@ -135,7 +217,10 @@ class RecorderNode(Node):
         except (BagWriteError, OSError) as exc:
             raise RecorderError(str(exc)) from None
         self.path = self.writer.path
-        self._sim = self.get_parameter('use_sim_time').value
+        sim = self.get_parameter('use_sim_time').value
+        clock = self.get_clock()
+        self._timeline = LogTimeline((lambda: clock.now().nanoseconds) if sim else time.time_ns,
+                                     sim, self.writer.write)
         self.received = {}
         self._raw_subscriptions = []
         for name, type_name, qos, offers in selected:
@@ -186,30 +271,24 @@ class RecorderNode(Node):
         profile = QoSProfile(history=history, depth=max(depth, qos.depth, 1),
                              reliability=qos.reliability, durability=qos.durability)
         cls = message_class(type_name)
-        writer = self.writer
         received = self.received
-        clock = self.get_clock()
+        put = self._timeline.put
+        stamped = msgdefs.stamp_at_start(type_name)
 
-        if self._sim:
-            def on_message(data):
-                writer.write(resolved, data, clock.now().nanoseconds)
-                received[resolved] += 1
-        else:
-            now = time.time_ns
-
-            def on_message(data):
-                writer.write(resolved, data, now())
-                received[resolved] += 1
+        def on_message(data):
+            put(resolved, data, stamped)
+            received[resolved] += 1
 
         sub = intra.subscribe(self, cls, name, on_message, profile)
         resolved = sub.topic_name
         received[resolved] = 0
-        writer.add_topic(resolved, type_name, offers or [qos])
+        self.writer.add_topic(resolved, type_name, offers or [qos])
         self._raw_subscriptions.append(sub)
 
     def _tick(self):
-        """Close the open chunk if it is older than the flush interval."""
+        """Write what waits since the last tick; close the chunk if older than the interval."""
         if self.writer is not None and not self.writer.closed:
+            self._timeline.tick()
             self.writer.tick()
 
     def close(self):
@@ -217,6 +296,7 @@ class RecorderNode(Node):
         if self.writer is None:
             return {}
         if not self.writer.closed:
+            self._timeline.release()
             self.writer.close()
             total = sum(self.received.values())
             self.get_logger().info(
