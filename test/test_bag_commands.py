@@ -156,7 +156,11 @@ def test_report_writes_the_figures(capsys, graph_bag, offline_lqg_bag, tmp_path)
     assert 'fig9:' in text and '(without lqg' in text
     rows = json.loads((out / 'metrics.json').read_text())
     assert [r['label'] for r in rows] == ['adaptive', 'lqg']
-    assert '| adaptive |' in (out / 'metrics.md').read_text()
+    # the RMS values are over the bags' 1.5 s (graph: samples 0..N, offline: 0..N-1), said so
+    assert [r['window_s'] for r in rows] == [[0.0, 1.5], [0.0, 1.499]]
+    table = (out / 'metrics.md').read_text()
+    assert '| adaptive | 0..1.5 |' in table and '| lqg | 0..1.499 |' in table
+    assert "over each bag's window" in table and table in text
 
 
 def test_report_skips_figures_without_topics(capsys, tmp_path):

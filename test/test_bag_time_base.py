@@ -74,17 +74,15 @@ def _lockstep_problems(path, seconds):
 
 
 @pytest.mark.ros
-def test_lockstep_graph_run_bag_is_all_simulated_time_with_a_log_time_per_sample(capsys,
-                                                                                tmp_path):
+def test_lockstep_graph_run_bag_is_all_simulated_time_with_a_log_time_per_sample(
+        capsys, tmp_path):
     """`mrac simulate --graph` (1 s): stamps, log and publish times all simulated time."""
     code = cli.main(['simulate', '--graph', '--controller', 'adaptive', '--duration', '1.0',
                      '--bag', str(tmp_path), '--json'])
     capsys.readouterr()
     assert code == 0
     bag, = [p for p in glob.glob(os.path.join(str(tmp_path), '*')) if os.path.isdir(p)]
-    rows = _records(bag)
-    plant = [r for r in rows if r[0] == '/diagnostics']
-    assert plant, 'no /diagnostics recorded'
+    assert any(topic == '/diagnostics' for topic, *_ in _records(bag))
     assert _lockstep_problems(bag, 1.0) == []
 
 

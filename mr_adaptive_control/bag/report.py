@@ -15,7 +15,9 @@ theta_S estimates and 10 xi_1 (``/reference_controller/state``), 11 the (f_c, f)
 (``/damper/force_command`` against ``/damper/force``, joined by stamp, with the line f = f_c).
 Every bag is one line with its label in the legend (its strategy from the bag's custom data,
 else the directory name). ``metrics.md`` / ``metrics.json`` tabulate per bag the RMS and peak
-floor accelerations, peak |f| and |f_c| and the tracking error RMS(f - f_c) / RMS(f_c).
+floor accelerations, peak |f| and |f_c| and the tracking error RMS(f - f_c) / RMS(f_c), over
+the window the bag holds (its first to last header stamp, named in each row: a bag of part
+of a run gives the values of that part, not of the whole run).
 matplotlib runs headless (Agg).
 """
 
@@ -239,6 +241,11 @@ def _peak(values):
 def _metrics(run):
     """Return the metrics row of one bag."""
     row = {'bag': run.path, 'label': run.label}
+    used = [run.series[t] for t in (ACCELERATION, FORCE, COMMAND) if t in run.series]
+    stamps = [s.ns for s in used if len(s)]
+    if stamps:
+        row['window_s'] = [min(int(ns[0]) for ns in stamps) / 1e9,
+                           max(int(ns[-1]) for ns in stamps) / 1e9]
     acc = run.series.get(ACCELERATION)
     if acc is not None:
         row['rms_abs_accel'] = [_rms(acc.position[:, i]) for i in range(acc.position.shape[1])]
@@ -269,11 +276,14 @@ def _fmt(value, fmt='.2f'):
 
 def _metrics_table(rows):
     """Return the Markdown table of the metrics rows."""
-    head = ('bag', 'RMS accel (m/s^2)', 'peak accel (m/s^2)', 'peak |f| (N)', 'peak |fc| (N)',
-            'RMS(f-fc)/RMS(fc)')
-    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    head = ('bag', 'window t (s)', 'RMS accel (m/s^2)', 'peak accel (m/s^2)', 'peak |f| (N)',
+            'peak |fc| (N)', 'RMS(f-fc)/RMS(fc)')
+    lines = ["RMS and peak values over each bag's window (its first to last sample):", '',
+             '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for r in rows:
-        lines.append(f"| {r['label']} | {_fmt(r.get('rms_abs_accel'))} |"
+        window = r.get('window_s')
+        span = f'{window[0]:g}..{window[1]:g}' if window else '-'
+        lines.append(f"| {r['label']} | {span} | {_fmt(r.get('rms_abs_accel'))} |"
                      f" {_fmt(r.get('peak_abs_accel'))} |"
                      f" {_fmt(r.get('peak_damper_force'), '.0f')}"
                      f" | {_fmt(r.get('peak_force_command'), '.0f')} |"

@@ -19,8 +19,8 @@ Design note: ``regenerate(out)`` (``mrac bags regenerate``) writes three bags:
 ``compare(shipped, fresh)`` decodes both bags (rosbags) and returns the differences beyond
 ``TOLERANCE`` (relative to each topic's largest value) as lines, [] when they match:
 ``test/test_shipped_bags.py`` regenerates into a temporary directory and fails with the lines
-and the command to rerun when the numerics changed. ``/diagnostics`` (wall-clock content) and
-``/clock`` (publishing period) are not compared.
+and the command to rerun when the numerics changed. ``/diagnostics`` (published on a
+wall-clock period) and ``/clock`` (publishing period) are not compared.
 """
 
 import os

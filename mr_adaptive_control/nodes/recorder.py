@@ -109,16 +109,17 @@ class LogTimeline:
     """
     Give each message its log and publish time (ns) and write it, in order, with ``write``.
 
-    ``write(name, data, log_time, publish_time)`` is ``BagWriter.write``. Real time (``sim`` false): both are ``clock_ns()`` at receipt, and the message is written
-    at once. Simulated time: both are the message's header stamp, the sample's exact time
-    (the sim clock only advances with each ``/clock``); a stamp more than
-    :data:`STAMP_TRUST_NS` from the clock (another time base, a glitch) and a type without a
-    stamp get the clock instead. Messages from several publishers arrive a little out of
-    sample order (``/clock`` and ``/diagnostics`` take another path than the samples), so
-    they wait until the newest sample is :data:`REORDER_NS` past them (or :meth:`release`)
-    and are written in sample order. A log time that would still go back is held at the last
-    one, so log times never decrease; a clock that went back by more than
-    :data:`STAMP_TRUST_NS` (a restarted simulation, a stepped wall clock) is followed.
+    ``write(name, data, log_time, publish_time)`` is ``BagWriter.write``. Real time (``sim``
+    false): both times are ``clock_ns()`` at receipt, and the message is written at once.
+    Simulated time: both are the message's header stamp, the sample's exact time (the sim
+    clock only advances with each ``/clock``); a stamp more than :data:`STAMP_TRUST_NS` from
+    the clock (another time base, a glitch) and a type without a stamp get the clock instead.
+    Messages from several publishers arrive a little out of sample order (``/clock`` and
+    ``/diagnostics`` take another path than the samples), so they wait until the newest
+    sample is :data:`REORDER_NS` past them (or :meth:`release`) and are written in sample
+    order. A log time that would still go back is held at the last one, so log times never
+    decrease; a clock that went back by more than :data:`STAMP_TRUST_NS` (a restarted
+    simulation, a stepped wall clock) is followed.
     """
 
     def __init__(self, clock_ns, sim, write):
@@ -153,7 +154,7 @@ class LogTimeline:
         self.release(newest - REORDER_NS)
 
     def tick(self):
-        """Write every waiting message if none arrived since the last tick (a run paused)."""
+        """Write what waits if no message arrived since the last call (a paused run)."""
         if not self._arrived:
             self.release()
         self._arrived = False
