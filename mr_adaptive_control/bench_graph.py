@@ -779,8 +779,8 @@ def recorder_throughput(prefix, directory, stage_s, rates=RECORDER_RATES, priori
     names = [namespace + '/' + name for _, name, _ in payloads]
     index = {name: i for i, name in enumerate(names)}
     got = [[0] * len(names) for _ in stages]
-    for topic, _, publish_ns, _ in open_bag(bag_dir).messages():
-        stage = publish_ns // 1_000_000_000 - 2             # stamp seconds = stage + 1
+    for topic, _, _, data in open_bag(bag_dir).messages():
+        stage = _STAMP.unpack_from(data, 4)[0] - 2           # stamp seconds = stage + 1
         if topic in index and 0 <= stage < len(stages):
             got[stage][index[topic]] += 1
     for stage, row in zip(stages, got):

@@ -50,12 +50,28 @@ def _estimates(path):
                      for _, _, _, d in open_bag(path).messages({'/damper/estimate'})])
 
 
-@pytest.mark.parametrize('lockstep', [True, False])
-def test_reidentification_from_bag(run_bag, lockstep):
+def _as_recorded_in_real_time(path, out):
+    """Copy bag ``path`` with the record times a real-time recorder gives: wall clock."""
+    from mr_adaptive_control.bag.writer import BagWriter
+    bag = open_bag(path)
+    wall = 1_800_000_000 * 10**9
+    with BagWriter(out) as writer:
+        for name, info in bag.topics.items():
+            writer.add_topic(name, info.type, info.qos)
+        for topic, log, _, data in bag.messages():
+            writer.write(topic, bytes(data), wall + log + 37_000, wall + log + 37_000)
+    return out
+
+
+@pytest.mark.parametrize('lockstep,real_time_bag', [(True, False), (False, False),
+                                                    (True, True)])
+def test_reidentification_from_bag(run_bag, lockstep, real_time_bag, tmp_path):
     """Replayed sensor topics into a fresh identifier reproduce the recorded estimates."""
     from mr_adaptive_control.harness import Graph
     from mr_adaptive_control.nodes.replay import replay
     recorded = _estimates(run_bag)
+    if real_time_bag:     # pacing goes by header stamps, not the receipt times
+        run_bag = _as_recorded_in_real_time(run_bag, tmp_path / 'real_time')
     counts = {}
     with Graph(['damper_identifier'], collect=['/damper/estimate'],
                lockstep=lockstep) as graph:

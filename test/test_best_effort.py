@@ -16,6 +16,7 @@ import pytest
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag import open_bag
+from mr_adaptive_control.bag.writer import header_stamp_ns
 from mr_adaptive_control.harness import Probe, Processes
 
 pytestmark = pytest.mark.ros
@@ -63,8 +64,8 @@ def test_separate_processes_config_runs_best_effort_on_the_bundle_and_is_recorde
         assert procs.stop('plant') == 0
         assert procs.stop('recorder', timeout=20.0) == 0, procs.log('recorder')[-1500:]
     recorded = {topic: set() for topic in SAMPLES}
-    for topic, _, stamp, _ in open_bag(bag_dir).messages():
+    for topic, _, _, data in open_bag(bag_dir).messages():
         if topic in recorded:
-            recorded[topic].add(stamp // DT_NS)
+            recorded[topic].add(header_stamp_ns(data) // DT_NS)
     assert all(len(k) >= 0.95 * steps for k in recorded.values()), (
         {topic: len(k) for topic, k in recorded.items()}, steps)

@@ -33,6 +33,7 @@ from sensor_msgs.msg import JointState
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag import open_bag
+from mr_adaptive_control.bag.writer import header_stamp_ns
 from mr_adaptive_control.harness import Probe, Processes
 
 pytestmark = pytest.mark.ros
@@ -104,9 +105,9 @@ def _read_bag(path):
     decoder = T.JointStateDecoder()
     out = {'state': [], 'applied': {}, 'applied_at': {}, 'applied_k': [], 'voltage': [],
            'plant': []}
-    for topic, log_ns, stamp_ns, data in open_bag(path).messages():
+    for topic, log_ns, _, data in open_bag(path).messages():
         if topic == T.STRUCTURE_STATE.name:
-            out['state'].append(stamp_ns // DT_NS)
+            out['state'].append(header_stamp_ns(data) // DT_NS)
         elif topic == T.APPLIED_VOLTAGE.name:
             ns, position, _ = decoder.decode(data)
             out['applied_k'].append(ns // DT_NS)

@@ -32,6 +32,7 @@ from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.bag.writer import header_stamp_ns
 from mr_adaptive_control.nodes.recorder import declare_number, message_class, RecorderError
@@ -137,6 +138,7 @@ class Player:
                 self.warn(f'topic {name} is not in the bag')
         self.publishers = {}
         self.output = {}
+        self.stamped = {}
         for name, info in sorted(self.bag.topics.items()):
             if wanted is not None and name not in wanted:
                 continue
@@ -153,6 +155,7 @@ class Player:
             target = remap.get(name, name)
             self.publishers[name] = node.create_publisher(cls, target, qos_from_offers(info.qos))
             self.output[name] = target
+            self.stamped[name] = msgdefs.stamp_at_start(info.type)
         if not self.publishers:
             raise ReplayError(f'{self.bag.path}: nothing to replay (no selected topic'
                               ' of an installed type)')
@@ -210,13 +213,15 @@ class Player:
         played = 0
         group = None
         pacer = self.pacer
-        for topic, log_time, publish_time, data in self.bag.messages(names, start_ns=begin):
+        for topic, log_time, _, data in self.bag.messages(names, start_ns=begin):
             if self._stopped:
                 break
             if pacer is not None:
-                if group is not None and publish_time > group:
+                # by header stamp: a real-time bag's publish time is the receipt time
+                stamp = header_stamp_ns(data) if self.stamped[topic] else group
+                if group is not None and stamp > group:
                     pacer.wait(group)
-                group = publish_time
+                group = stamp
                 if self.clock_pub is not None and (last_clock is None or log_time > last_clock):
                     self._publish_clock(log_time)
                     last_clock = log_time
