@@ -20,8 +20,8 @@ Design note: ``regenerate(out)`` (``mrac bags regenerate``) writes three bags:
 ``series.SAME_RESULT`` (of each signal's peak over the run, ``series.peak_scaled_difference``)
 as lines, [] when they match:
 ``test/test_shipped_bags.py`` regenerates into a temporary directory and fails with the lines
-and the command to rerun when the numerics changed. ``/diagnostics`` (wall-clock content) and
-``/clock`` (publishing period) are not compared.
+and the command to rerun when the numerics changed. ``/diagnostics`` (published on a
+wall-clock period) and ``/clock`` (publishing period) are not compared.
 """
 
 import os
