@@ -51,6 +51,10 @@ RELIABILITIES = ('reliable', 'best_effort')
 DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                              reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.VOLATILE)
+#: /plant/running: a state, not a stream: the newest value is kept for readers that join later.
+RUN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock: only the newest time matters; reliable publishers also serve best-effort readers.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE,
@@ -125,6 +129,10 @@ REFERENCE_STATE = Topic(
 LQG_STATE = Topic(
     '/lqg_controller/state', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'lqg_controller',
     'force_command (N), estimated_x1 (m), estimated_xd1 (m/s) [, voltage (V)] in position')
+PLANT_RUNNING = Topic(
+    '/plant/running', 'sensor_msgs/msg/JointState', RUN_QOS, 'plant',
+    'the plant\'s run in position[0], name running: 1 from the run\'s first sample on (stamp'
+    ' t_0), 0 once its last sample is out (stamp t_N: the run has ended); transient local')
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS, 'every node',
     'OK / WARN / ERROR per node with the reason (stale or non-finite input, fail-safe active)')
@@ -134,13 +142,14 @@ CLOCK = Topic(
 
 CONTRACT = (GROUND_ACCELERATION, STRUCTURE_STATE, STRUCTURE_ACCELERATION, DAMPER_FORCE,
             APPLIED_VOLTAGE, STRUCTURE_MEASUREMENT, FORCE_COMMAND, VOLTAGE, DAMPER_ESTIMATE,
-            REFERENCE_STATE, LQG_STATE, DIAGNOSTICS, CLOCK)
+            REFERENCE_STATE, LQG_STATE, PLANT_RUNNING, DIAGNOSTICS, CLOCK)
 #: The plant's sensor topics: together they make one :class:`Measurement`.
 MEASUREMENT_TOPICS = (GROUND_ACCELERATION, STRUCTURE_STATE, STRUCTURE_ACCELERATION,
                       DAMPER_FORCE, APPLIED_VOLTAGE)
 BY_NAME = {topic.name: topic for topic in CONTRACT}
 GLOBAL_TOPICS = (DIAGNOSTICS.name, CLOCK.name)
 VOLTAGE_NAME = 'damper_voltage'
+RUNNING_NAME = 'running'
 STROKE_NAME = 'damper_stroke'
 
 
@@ -373,7 +382,8 @@ def measurement_from_values(t, values):
     acc = values.get(_ACC)
     acc = acc[0] if acc is not None else (0.0,) * n
     applied = values.get(_APPLIED)
-    applied = (applied[0][0] if applied[0] else math.nan) if applied is not None else 0.0
+    applied = (applied[0][0] if len(applied[0]) == 1 else math.nan) if applied is not None \
+        else 0.0
     ground = values.get(_GROUND, 0.0)
     force = values.get(_FORCE, 0.0)
     if len(acc) != n or not (all(map(_isfinite, position)) and all(map(_isfinite, velocity))
@@ -384,6 +394,36 @@ def measurement_from_values(t, values):
     return Measurement(t=t, x=np.array(position[:n]), xd=np.array(velocity[:n]),
                        abs_acc=np.array(acc, dtype=float), ground_acc=ground, force=force,
                        stroke=position[n], stroke_rate=velocity[n], voltage=applied)
+
+
+def measurement_problem(values, bundle=False):
+    """
+    Return what is wrong with {topic name: value} that :func:`measurement_from_values` refused.
+
+    One phrase naming the topic and the rule (a vector of the wrong length, a non-finite
+    value); ``bundle``: the values came from ``/structure/measurement``.
+    """
+    position, velocity = values[_STATE]
+    n = len(position) - 1
+    if bundle and n < 1:
+        return (f'malformed {STRUCTURE_MEASUREMENT.name} (wanted {_BUNDLE_SCALARS} + 3 n '
+                f'positions, n >= 1)')
+    if n < 1 or len(velocity) != n + 1:
+        return (f'malformed {_STATE}: {len(position)} positions and {len(velocity)} '
+                f'velocities (wanted n + 1 of each, n >= 1 floors)')
+    acc = values.get(_ACC)
+    if acc is not None and len(acc[0]) != n:
+        return f'malformed {_ACC}: {len(acc[0])} positions (wanted {n}, one per floor)'
+    applied = values.get(_APPLIED)
+    if applied is not None and len(applied[0]) != 1:
+        return f'malformed {_APPLIED}: {len(applied[0])} positions (wanted 1)'
+    finite = {_STATE: all(map(_isfinite, position)) and all(map(_isfinite, velocity)),
+              _ACC: acc is None or all(map(_isfinite, acc[0])),
+              _APPLIED: applied is None or _isfinite(applied[0][0]),
+              _GROUND: _isfinite(values.get(_GROUND, 0.0)),
+              _FORCE: _isfinite(values.get(_FORCE, 0.0))}
+    bad = [name for name, ok in finite.items() if not ok]
+    return f'non-finite value in {", ".join(bad) or "the sample time"}'
 
 
 def measurement_from_messages(t, parts):

@@ -213,3 +213,191 @@ def test_sensor_bundle_replaces_the_sensor_subscriptions_and_is_read_only(voltag
     node = voltage_node(sensor_bundle=True)
     assert [sub.topic_name for sub in node._subs] == [T.STRUCTURE_MEASUREMENT.name]
     assert not node.set_parameters([Parameter('sensor_bundle', value=False)])[0].successful
+
+
+# -- the timeline: implausible stamps, new runs, resynchronisation, end of run ---------------
+DT_NS = 1_000_000
+
+
+def _timeline(max_jump=10):
+    """Return (assembler with required 'a', secondary 'c', real time), its output, events."""
+    clock = T.SampleClock.from_rate(1000.0)
+    out, events = [], []
+    asm = SampleAssembler(clock, ['a'], ['c'],
+                          lambda k, parts, held: out.append((k, parts['c'], held)),
+                          hold=True, max_jump=max_jump,
+                          on_timeline=lambda *event: events.append(event))
+    return asm, out, events
+
+
+def _sample(asm, k, topics=('a', 'c')):
+    for topic in topics:
+        asm.put(topic, k * DT_NS, k)
+
+
+def test_a_future_stamp_is_implausible_counted_and_never_held():
+    asm, out, events = _timeline()
+    for k in range(5):
+        _sample(asm, k)
+    future = 100_000                                  # 100 s ahead at 1 kHz
+    asm.put('a', future * DT_NS, 'future')
+    asm.put('c', future * DT_NS, 'future')
+    assert asm.implausible == 2
+    assert events == [('implausible', 'a', future, 4), ('implausible', 'c', future, 4)]
+    _sample(asm, 5, ('a',))                           # c of sample 5 is late ...
+    _sample(asm, 6)
+    assert out[5:] == [(5, 4, frozenset({'c'})), (6, 6, frozenset())]   # ... held from 4
+    for k in range(7, 20):
+        _sample(asm, k)
+    assert [k for k, _, _ in out] == list(range(20)) and asm.last_emitted == 19
+
+
+def test_a_plant_stamp_back_at_the_start_is_a_new_run_a_late_one_is_not():
+    asm, out, events = _timeline()
+    for k in range(6):
+        _sample(asm, k)
+    _sample(asm, 0)                                   # within max_jump of the last: late
+    assert asm.late == {'a': 1, 'c': 1} and not events
+    for k in range(6, 50):
+        _sample(asm, k)
+    asm.put('c', 0, 'old fc')                         # a secondary never starts a run
+    assert not events
+    _sample(asm, 0, ('a',))
+    assert events == [('new_run', 'a', 0, 49)] and asm.new_runs == 1
+    _sample(asm, 1)                                   # nothing from the old run is held
+    assert out[-1] == (1, 1, frozenset()) and asm.dropped == 1
+    _sample(asm, 2)
+    assert out[-1] == (2, 2, frozenset())
+
+
+def test_consistent_stamps_far_off_become_the_timeline_one_stray_does_not():
+    asm, out, events = _timeline()
+    for k in range(5):
+        _sample(asm, k)
+    for k, stray in ((5, 1000), (6, 1001), (7, 1002)):  # strays between regular samples
+        asm.put('a', stray * DT_NS, 'stray')
+        _sample(asm, k)
+    assert asm.implausible == 3 and asm.resyncs == 0 and out[-1][0] == 7
+    for k in (2000, 2001, 2002, 2003):                # the plant really jumped (a stall)
+        _sample(asm, k)
+    assert asm.resyncs == 1 and events[-1] == ('resync', 'a', 2002, 7)
+    assert [k for k, _, _ in out[-2:]] == [2002, 2003]
+    for k in (500, 501, 502, 503):                    # far behind, not at the start
+        _sample(asm, k)
+    assert events[-1] == ('new_run', 'a', 502, 2003)
+    assert [k for k, _, _ in out[-2:]] == [502, 503]
+
+
+def test_after_the_end_of_a_run_the_next_plant_stamp_starts_a_new_one():
+    asm, out, events = _timeline()
+    for k in range(5):
+        _sample(asm, k)
+    asm.end_run()
+    asm.put('c', 3 * DT_NS, 'late fc')                # the ended run's: dropped
+    _sample(asm, 3)                                   # any stamp: a short run restarted
+    assert events == [('new_run', 'a', 3, 4)] and out[-1] == (3, 3, frozenset())
+
+
+def test_the_first_sample_may_be_anywhere_and_a_far_one_waiting_is_dropped():
+    asm, out, events = _timeline()
+    asm.put('a', 10 ** 6 * DT_NS, 'future')           # before any sample: taken, waits
+    _sample(asm, 500)                                 # a node started mid-run
+    assert out == [(500, 500, frozenset())] and not asm.pending and asm.implausible == 1
+    asm.put('c', 10 ** 6 * DT_NS, 'future')
+    _sample(asm, 501)
+    assert out[-1][0] == 501 and asm.implausible == 2
+
+
+def _run_message(k, running):
+    return T.vector_message(T.SampleClock.from_rate(1000.0).stamp(k), [T.RUNNING_NAME],
+                            [running])
+
+
+@pytest.mark.ros
+def test_a_node_rejects_a_future_sample_resets_on_a_new_run_and_idles_after_the_end(
+        voltage_node):
+    from mr_adaptive_control.nodes.common import OK, WARN
+    node = voltage_node(voltage=1.0)
+    sent = []
+    node.publish_voltage = lambda k, v: sent.append((k, v))
+    published = []
+    node.diag.pub.publish = lambda msg: published.append(msg.status[0].message)
+    for k in range(150):
+        _feed(node, k)
+    _feed(node, 100_149)                               # 100 s ahead
+    assert node.diag.level == WARN and 'implausible' in node.diag.reason
+    assert sent[-1] == (149, 1.0) and node.assembler.implausible == 5   # five topics
+    _feed(node, 150)
+    assert sent[-1] == (150, 1.0) and node.diag.level == OK
+    core = node.core
+    _feed(node, 0)                                     # the plant restarted
+    assert node.core is not core and sent[-1] == (0, 1.0)
+    assert node.counters()['new_runs'] == 1
+    assert published[-1].startswith('new run from 0 s (last sample was 0.15 s)'), published
+    for k in range(1, 4):
+        _feed(node, k)
+    node._on_run(_run_message(5, 0.0))                 # the run ends at sample 5
+    assert node.diag.reason == 'running'
+    _feed(node, 4)
+    _feed(node, 5)
+    assert (node.diag.level, node.diag.reason) == (OK, 'idle: run ended at 0.005 s')
+    node._watch()                                      # no fail-safe once the run has ended
+    assert sent[-1] == (5, 1.0) and node.last_sample_wall is None
+    _feed(node, 0)
+    assert sent[-1] == (0, 1.0) and published[-1].startswith('new run from 0 s'), published
+
+
+def _malformed(topic):
+    """Return a change that makes a message of ``topic`` the wrong length, and the reason."""
+    return {
+        T.APPLIED_VOLTAGE.name: (lambda m: setattr(m, 'position', [1.0, 2.0]),
+                                 'malformed /damper/applied_voltage: 2 positions (wanted 1)'),
+        T.STRUCTURE_STATE.name: (lambda m: setattr(m, 'velocity', [0.0]),
+                                 'malformed /structure/state: 4 positions and 1 velocities'),
+        T.STRUCTURE_ACCELERATION.name: (
+            lambda m: setattr(m, 'position', [0.0]),
+            'malformed /structure/acceleration: 1 positions (wanted 3, one per floor)'),
+    }[topic]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('topic', [T.APPLIED_VOLTAGE.name, T.STRUCTURE_STATE.name,
+                                   T.STRUCTURE_ACCELERATION.name])
+def test_a_wrong_length_input_is_refused_and_named(voltage_node, topic):
+    node = voltage_node(voltage=1.0)
+    sent = []
+    node.publish_voltage = lambda k, v: sent.append((k, v))
+    change, reason = _malformed(topic)
+    for name, msg in T.measurement_messages(_zero(0), T.ns_to_stamp(0)).items():
+        if name == topic:
+            change(msg)
+        node.assembler.add(name, msg)
+    assert sent == [(0, 0.0)]                               # fail-safe
+    assert node.diag.level == ERROR and reason in node.diag.reason, node.diag.reason
+
+
+@pytest.mark.ros
+def test_a_wrong_length_estimate_is_refused_and_named(voltage_node):
+    from mr_adaptive_control.nodes.inverse_controller import InverseControllerNode
+    node = InverseControllerNode(context=voltage_node.context, use_global_arguments=False)
+    try:
+        sent = []
+        node.publish_voltage = lambda k, v: sent.append((k, v))
+        stamp = T.ns_to_stamp(0)
+        node.assembler.add(T.STRUCTURE_STATE.name, T.measurement_messages(
+            _zero(0), stamp)[T.STRUCTURE_STATE.name])
+        node.assembler.add(T.FORCE_COMMAND.name, T.scalar_wrench(stamp, 10.0))
+        node.assembler.add(T.DAMPER_ESTIMATE.name,
+                           T.vector_message(stamp, ['x'] * 5, [1.0] * 5))
+        assert sent == [(0, 0.0)]
+        assert node.diag.reason == ('malformed /damper/estimate: 5 positions (wanted 14) at '
+                                    'sample 0: fail-safe')
+    finally:
+        node.destroy_node()
+
+
+def _zero(k):
+    import numpy as np
+    from mr_adaptive_control.core.signals import Measurement
+    return Measurement(t=k * 1e-3, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
+                       ground_acc=0.0, force=0.0, stroke=0.0, stroke_rate=0.0, voltage=0.0)

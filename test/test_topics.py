@@ -146,3 +146,21 @@ def test_a_bundle_of_the_wrong_length_gives_no_measurement(length):
     values = T.bundle_values((0.0,) * length)
     assert set(values) == {t.name for t in T.MEASUREMENT_TOPICS}
     assert T.measurement_from_values(0.0, values) is None
+
+
+def test_a_refused_measurement_says_what_is_wrong():
+    meas = Measurement(t=0.0, x=np.zeros(3), xd=np.zeros(3), abs_acc=np.zeros(3),
+                       ground_acc=0.0, force=0.0, stroke=0.0, stroke_rate=0.0, voltage=0.0)
+    values = {name: T.message_value(name, msg)
+              for name, msg in T.measurement_messages(meas, T.ns_to_stamp(0)).items()}
+    assert T.measurement_from_values(0.0, values) is not None
+    applied = dict(values, **{T.APPLIED_VOLTAGE.name: ((1.0, 2.0), ())})
+    assert T.measurement_from_values(0.0, applied) is None      # several positions: refused
+    assert T.measurement_problem(applied) == ('malformed /damper/applied_voltage: 2 '
+                                              'positions (wanted 1)')
+    nan = dict(values, **{T.DAMPER_FORCE.name: math.nan})
+    assert T.measurement_problem(nan) == 'non-finite value in /damper/force'
+    bundle = T.bundle_values(tuple(meas.vector[1:-1]))            # one entry short
+    assert T.measurement_from_values(0.0, bundle) is None
+    assert T.measurement_problem(bundle, bundle=True).startswith(
+        'malformed /structure/measurement')

@@ -331,6 +331,12 @@ class Diagnostics:
 
 
 # -- sample assembly -------------------------------------------------------------------------
+#: Distinct, consecutive stamps of the plant's own topics, off the current timeline and with no
+#: sample of that timeline completed in between, that make them the new timeline: one stray
+#: stamp cannot move it, a plant that really jumped (a stall, lost samples) is followed.
+NEW_TIMELINE_SAMPLES = 3
+
+
 class SampleAssembler:
     """
     Collect the messages of one stamp from several topics; hand complete samples on in order.
@@ -342,13 +348,26 @@ class SampleAssembler:
     Messages older than the last emitted sample, duplicates and off-grid stamps are counted
     and dropped; at most ``max_pending`` samples wait.
 
+    The timeline (``max_jump`` samples; None: no limit). A stamp more than ``max_jump``
+    samples past the last emitted one is implausible: counted and dropped, and no held value
+    comes from it. Stamps of the required topics that leave the timeline by more than
+    ``max_jump`` (ahead or behind) become the new timeline after
+    :data:`NEW_TIMELINE_SAMPLES` distinct consecutive ones (each within ``max_jump`` of the
+    one before) with no sample completed in between: ahead, the run goes on from there (a
+    resynchronisation); behind, a new run starts. A required stamp at most ``max_jump`` from
+    0 and more than ``max_jump`` behind is a new run at once (the plant restarted), and so is
+    the first required stamp after :meth:`end_run`. A new run forgets every pending and held
+    value. ``on_timeline(event, topic, k, last)`` hears of each: ``'implausible'``,
+    ``'resync'``, ``'new_run'``. Before the first emitted sample any stamp is taken (a node
+    may start mid-run); pending ones beyond ``max_jump`` of that first one are then dropped.
+
     :meth:`put` takes a value with its stamp in integer nanoseconds (the nodes' raw-CDR
     path); :meth:`add` takes a typed message (stamp from its header) and stores
     ``convert(topic, msg)`` (the message itself if ``convert`` is None).
     """
 
     def __init__(self, clock, required, secondary=(), on_sample=None, hold=False,
-                 max_pending=64, convert=None):
+                 max_pending=64, convert=None, max_jump=None, on_timeline=None):
         self.clock = clock
         self.required = tuple(required)
         self.secondary = tuple(secondary)
@@ -361,6 +380,8 @@ class SampleAssembler:
         self.hold = hold
         self.max_pending = max_pending
         self.convert = convert
+        self.max_jump = math.inf if max_jump is None else int(max_jump)
+        self.on_timeline = on_timeline
         self.pending = {}
         self.last_emitted = -1
         self.last_value = {}
@@ -371,6 +392,11 @@ class SampleAssembler:
         self.unknown = 0
         self.held = 0
         self.emitted = 0
+        self.implausible = 0
+        self.resyncs = 0
+        self.new_runs = 0
+        self._candidate = None      # (last k, count) of required stamps off the timeline
+        self._ended = False
 
     def add(self, topic, msg):
         """Take one typed message of ``topic``; emit every sample this completes."""
@@ -383,17 +409,19 @@ class SampleAssembler:
         if rest or k < 0:
             self.off_grid += 1
             return
+        if topic not in self.late:
+            self.unknown += 1
+            return
+        last = self.last_emitted
+        jump = self.max_jump
+        if (self._ended or k > last + jump or (k < last - jump and topic in self._required)) \
+                and not self._admit(topic, k):
+            return
         if topic in self._secondary and k > self.last_index.get(topic, -1):
             self.last_value[topic] = value
             self.last_index[topic] = k
         if k <= self.last_emitted:
-            if topic in self.late:
-                self.late[topic] += 1
-            else:
-                self.unknown += 1
-            return
-        if topic not in self.late:
-            self.unknown += 1
+            self.late[topic] += 1
             return
         pending = self.pending
         parts = pending.get(k)
@@ -416,6 +444,59 @@ class SampleAssembler:
             for j in sorted(j for j in pending if j < k):
                 self._emit_held(j)
 
+    def end_run(self):
+        """The run has ended: drop what is pending; the next required stamp starts a new run."""
+        self.pending.clear()
+        self._candidate = None
+        self._ended = True
+
+    def _admit(self, topic, k):
+        """Apply the timeline rules (see the class) to a stamp off it; return whether to take it."""
+        last = self.last_emitted
+        required = topic in self._required
+        if self._ended:
+            if required:
+                self._start_run('new_run', topic, k)
+                return True
+            self.late[topic] += 1
+            return False
+        if last < 0:
+            return True
+        if required:
+            if k < last and k <= self.max_jump:
+                self._start_run('new_run', topic, k)
+                return True
+            candidate = self._candidate
+            count = 1
+            if candidate is not None and 0 <= k - candidate[0] <= self.max_jump:
+                count = candidate[1] + (k > candidate[0])
+            self._candidate = (k, count)
+            if count >= NEW_TIMELINE_SAMPLES:
+                self._start_run('resync' if k > last else 'new_run', topic, k)
+                return True
+        if k < last:
+            return True         # late: counted as such by the caller
+        self.implausible += 1
+        if self.on_timeline is not None:
+            self.on_timeline('implausible', topic, k, last)
+        return False
+
+    def _start_run(self, event, topic, k):
+        last = self.last_emitted
+        self.pending.clear()
+        self._candidate = None
+        self._ended = False
+        if event == 'resync':
+            self.resyncs += 1
+            self.last_emitted = k - 1
+        else:
+            self.new_runs += 1
+            self.last_emitted = -1
+            self.last_value.clear()
+            self.last_index.clear()
+        if self.on_timeline is not None:
+            self.on_timeline(event, topic, k, last)
+
     def _complete(self, parts, topics):
         return all(topic in parts for topic in topics)
 
@@ -437,7 +518,14 @@ class SampleAssembler:
         self._emit(j, parts, frozenset(held))
 
     def _emit(self, k, parts, held):
+        if self.last_emitted < 0 and self.pending:
+            # the first sample of a timeline: whatever waits far beyond it is implausible
+            far = [j for j in self.pending if j > k + self.max_jump]
+            for j in far:
+                del self.pending[j]
+            self.implausible += len(far)
         self.last_emitted = k
+        self._candidate = None
         self.emitted += 1
         if self.on_sample is not None:
             self.on_sample(k, parts, held)
@@ -459,6 +547,22 @@ def clip_voltage(value, v_max, fail_safe):
 
 
 # -- base class of the controller nodes ------------------------------------------------------
+#: Parameters every sample-driven node declares besides :func:`shared_table`.
+SAMPLE_TABLE = (
+    Param('max_stamp_jump', 0.1, 'a sample stamp more than this (s; at least timeout_periods '
+          'periods) past the last processed sample is implausible: rejected, counted, WARN. '
+          f'{NEW_TIMELINE_SAMPLES} consecutive plant samples that far off become the new '
+          'timeline, and a plant stamp back within it of 0 starts a new run (algorithm reset)',
+          0.0, 3600.0),
+)
+
+
+def max_jump(values):
+    """Return the assembler's ``max_jump`` (samples) of a node's parameter values."""
+    return max(int(values['timeout_periods']),
+               round(values['max_stamp_jump'] * values['rate_hz']))
+
+
 class SampleNode(Node):
     """
     Base of the sample-driven controller nodes.
@@ -468,6 +572,11 @@ class SampleNode(Node):
     plant's sensors), implement ``build(values)`` (returns the core objects, raising
     ConfigError) and ``compute(k, meas, parts, held)``; set ``PUBLISHES_VOLTAGE`` to get the
     voltage fail-safe and watchdog.
+
+    Runs: a new run (see :class:`SampleAssembler`) rebuilds the core objects from the current
+    parameters; when the plant announces the end of its run on ``/plant/running``, the node
+    goes idle once it has the run's last sample (or its inputs stop): no watchdog fail-safe,
+    OK 'idle' on /diagnostics, until the next run's first sample.
 
     ``parts`` maps topic names to values (:func:`topics.message_value`): a JointState is
     (position, velocity) tuples, a WrenchStamped/AccelStamped its scalar. Subscriptions take
@@ -484,7 +593,7 @@ class SampleNode(Node):
     def __init__(self, name, **kwargs):
         self._destroyed = False
         super().__init__(name, **kwargs)
-        table = shared_table() + list(self.TABLE)
+        table = shared_table() + list(SAMPLE_TABLE) + list(self.TABLE)
         self.params = declare_table(self, table)
         check_time_mode(self.params)
         self.core = self.build(self.params)
@@ -503,7 +612,10 @@ class SampleNode(Node):
             required, secondary = secondary, []
         self.assembler = SampleAssembler(self.sample_clock, required, secondary,
                                          self._on_sample, hold=not self.lockstep,
-                                         convert=T.message_value)
+                                         convert=T.message_value,
+                                         max_jump=max_jump(self.params),
+                                         on_timeline=self._on_timeline)
+        self.run_end_k = None
         self.samples = 0
         self.fail_safe_samples = 0
         self.errors = 0
@@ -515,6 +627,9 @@ class SampleNode(Node):
             sensors = []
         for topic in sensors + list(self.SECONDARY):
             self._subscribe(topic)
+        self._run_sub = self.create_subscription(
+            T.message_class(T.PLANT_RUNNING), T.node_name_of(T.PLANT_RUNNING), self._on_run,
+            T.PLANT_RUNNING.qos)
         self.voltage_pub = None
         self._watch_stale = False
         self._voltage_encoder = T.JointStateEncoder([T.VOLTAGE_NAME])
@@ -531,13 +646,62 @@ class SampleNode(Node):
         raise NotImplementedError
 
     def compute(self, k, meas, parts, held):
-        """Process sample k (publishing outputs stamped t_k); return True if it was valid."""
+        """
+        Process sample k (publishing outputs stamped t_k); return True if it was valid.
+
+        False, or a phrase saying what is wrong with the inputs, makes it invalid.
+        """
         raise NotImplementedError
 
     # machinery ---------------------------------------------------------------------------
     def _rebuild(self, values):
         self.core = self.build(values)
+        self.assembler.max_jump = max_jump(values)
         self.get_logger().info('parameters changed: algorithm rebuilt and reset')
+
+    def _on_timeline(self, event, topic, k, last):
+        """Report a stamp the assembler refused or a timeline it took up (see its class)."""
+        t, t_last = self.sample_clock.t(k), self.sample_clock.t(last)
+        diag = self.diag
+        if event == 'implausible':
+            if diag.level <= WARN:
+                diag.report(WARN, f'implausible stamp {t:.9g} s on {topic} (last sample '
+                            f'{t_last:.9g} s): rejected')
+            return
+        if event == 'resync':
+            diag.report(WARN, f'stamps jumped from {t_last:.9g} s to {t:.9g} s: following the '
+                        'plant')
+            return
+        self.core = self.build(self.params)
+        self.run_end_k = None
+        self.last_k = k - 1
+        self.last_sample_wall = time.monotonic()    # the watchdog guards the new run from now
+        if self._watch_stale:
+            self._set_watch(False)
+        diag.report(OK, f'new run from {t:.9g} s (last sample was {t_last:.9g} s): '
+                    'algorithm reset')
+        diag.publish()
+
+    def _on_run(self, msg):
+        """Take the plant's /plant/running: at the end of a run, go idle after its last sample."""
+        if self._destroyed or len(msg.position) != 1 or msg.position[0] != 0.0:
+            return
+        k = self.sample_clock.index(msg.header.stamp)
+        if k is None:
+            return
+        self.run_end_k = k
+        if self.last_k >= k or self.last_sample_wall is None:
+            self._end_run()
+
+    def _end_run(self):
+        """Go idle until the next run's first sample (no fail-safe: there is no plant run)."""
+        k, self.run_end_k = self.run_end_k, None
+        self.assembler.end_run()
+        self.last_sample_wall = None
+        if self._watch_stale:
+            self._set_watch(False)
+        self.diag.report(OK, f'idle: run ended at {self.sample_clock.t(k):.9g} s')
+        self.diag.publish()
 
     def _subscribe(self, topic):
         name = topic.name
@@ -604,13 +768,17 @@ class SampleNode(Node):
         if self.WANTS_MEASUREMENT and reason is None:
             meas = T.measurement_from_values(self.sample_clock.t(k), parts)
             if meas is None:
-                reason = f'non-finite measurement at sample {k}: fail-safe'
+                problem = T.measurement_problem(parts, self.params['sensor_bundle'])
+                reason = f'{problem} at sample {k}: fail-safe'
         try:
             valid = self.compute(k, meas, parts, held) if reason is None else False
         except Exception as exc:  # noqa: B902 - a core failure must fail passive, not crash
             self.errors += 1
             valid = False
             reason = f'{type(exc).__name__} in {self.get_name()} at sample {k}: {exc}'
+        if isinstance(valid, str):
+            reason = f'{valid} at sample {k}: fail-safe'
+            valid = False
         diag = self.diag
         if valid:
             if held:
@@ -623,6 +791,8 @@ class SampleNode(Node):
                 reason = f'non-finite input or output at sample {k}: fail-safe'
             self.on_invalid(k, parts)
             diag.report(ERROR, reason)
+        if self.run_end_k is not None and k >= self.run_end_k:
+            self._end_run()
 
     def on_invalid(self, k, parts):
         """Publish the fail-safe outputs of sample k (voltage nodes: the fail-safe voltage)."""
@@ -653,6 +823,9 @@ class SampleNode(Node):
         silent = time.monotonic() - self.last_sample_wall
         periods = int(silent / self.sample_clock.dt)
         if periods >= self.timeout_periods:
+            if self.run_end_k is not None:       # the run has ended: its last samples are lost
+                self._end_run()
+                return
             if not self._watch_stale:
                 self._set_watch(True)
             k = self.last_k + periods
@@ -667,7 +840,8 @@ class SampleNode(Node):
         a = self.assembler
         return {'samples': self.samples, 'fail_safe_samples': self.fail_safe_samples,
                 'held': a.held, 'dropped': a.dropped, 'late': sum(a.late.values()),
-                'off_grid': a.off_grid, 'errors': self.errors}
+                'off_grid': a.off_grid, 'implausible': a.implausible, 'resyncs': a.resyncs,
+                'new_runs': a.new_runs, 'errors': self.errors}
 
 
 # -- executors and main ----------------------------------------------------------------------

@@ -42,12 +42,16 @@ class InverseControllerNode(SampleNode):
         return builders.build_inverse(values)
 
     def compute(self, k, meas, parts, held):
-        """Publish the voltage of sample k stamped t_k (False: fail-safe published)."""
+        """Publish the voltage of sample k stamped t_k (else say what is wrong: fail-safe)."""
         fc = parts[_FC]
         values = parts[_ESTIMATE][0]
-        if not math.isfinite(fc) or len(values) != self._estimate_size or not all(
-                map(math.isfinite, values)):
-            return False
+        if len(values) != self._estimate_size:
+            return (f'malformed {_ESTIMATE}: {len(values)} positions (wanted '
+                    f'{self._estimate_size})')
+        if not math.isfinite(fc):
+            return f'non-finite value in {_FC}'
+        if not all(map(math.isfinite, values)):
+            return f'non-finite value in {_ESTIMATE}'
         values = np.array(values, dtype=float)
         estimate = self._estimate_cls.from_vector(values, self.params['identifier.sigma_2'])
         self.publish_voltage(k, self.core.update(fc, meas, estimate))

@@ -23,7 +23,10 @@ the controllers then read (the five topics are written to DDS only if something 
   ``timeout_periods`` samples, then the fail-safe voltage is applied (ERROR). Arrival latency
   (publish of sample k -> voltage stamped t_k) is recorded per sample.
 - With ``duration`` > 0 the plant publishes samples 0..N (N = duration/dt; sample N closes the
-  record of applied voltages) and then stops; ``finished`` turns true.
+  record of applied voltages) and then stops; ``finished`` turns true. ``/plant/running``
+  (transient local) says 1 stamped t_0 when a run starts and 0 stamped t_N when it has
+  ended, so the controllers go idle instead of failing safe for ever; after the end nothing
+  is integrated, so no voltage acts (a hardware driver would apply the fail-safe here).
 - Start: with ``autostart`` the plant starts once ``/damper/voltage`` has a publisher and
   ``/structure/state`` (the one sensor topic every controller reads; controllers subscribe only
   to what they use; ``/structure/measurement`` with ``sensor_bundle``) ``min_subscribers``
@@ -81,6 +84,9 @@ class PlantNode(Node):
         self._encoder = T.MeasurementEncoder(self.plant.structure.n)
         self.clock_pub = (self.create_publisher(ClockMsg, T.CLOCK.name, T.CLOCK.qos)
                           if self.lockstep else None)
+        self.run_pub = self.create_publisher(T.message_class(T.PLANT_RUNNING),
+                                             T.node_name_of(T.PLANT_RUNNING),
+                                             T.PLANT_RUNNING.qos)
         self._clock_every = max(1, round(self.params['clock_period'] / self.sample_clock.dt))
         self._decode_voltage = T.JointStateDecoder().decode
         self.voltage_sub = intra.subscribe(self, T.message_class(T.VOLTAGE),
@@ -149,6 +155,7 @@ class PlantNode(Node):
         self.started = True
         self.plant.reset()
         self.diag.report(OK, 'running')
+        self._announce_run(1.0)
         self._publish_sample()
 
     def _finish(self):
@@ -156,6 +163,12 @@ class PlantNode(Node):
         self.waiting = False
         self._timer.cancel()
         self.diag.report(OK, f'finished {self.steps} samples')
+        self._announce_run(0.0)
+
+    def _announce_run(self, running):
+        """Publish /plant/running: 1 at the run's first sample, 0 after its last one."""
+        self.run_pub.publish(T.vector_message(self.sample_clock.stamp(self.plant.k),
+                                              [T.RUNNING_NAME], [running]))
 
     # samples -------------------------------------------------------------------------------
     def _publish_sample(self):
@@ -189,7 +202,7 @@ class PlantNode(Node):
         if k is None:
             self.future += 1
             return
-        value = position[0] if position else math.nan
+        value = position[0] if len(position) == 1 else math.nan    # malformed: refused
         if k < self.arrive_wall.size and math.isnan(self.arrive_wall[k]):
             self.arrive_wall[k] = arrived
         if not self.started or self.finished:
