@@ -135,7 +135,8 @@ PLANT_RUNNING = Topic(
     ' t_0), 0 once its last sample is out (stamp t_N: the run has ended); transient local')
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS, 'every node',
-    'OK / WARN / ERROR per node with the reason (stale or non-finite input, fail-safe active)')
+    'OK / WARN / ERROR per node with the reason (stale, malformed, non-finite or implausible'
+    ' input, fail-safe active, new run, idle after the end of a run)')
 CLOCK = Topic(
     '/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'plant (lockstep)',
     'simulated time for use_sim_time nodes')

@@ -34,7 +34,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes.common import SampleAssembler
+from mr_adaptive_control.nodes.common import NEW_TIMELINE_SAMPLES, SampleAssembler
 
 N_FLOORS = 3
 V_MAX = 2.25
@@ -322,11 +322,13 @@ def test_any_input_sequence_keeps_voltage_in_range_and_state_finite(case, lockst
             warm = [e for k in range(good_first) for e in _good_sample(k, rng)]
             _drive(node, warm + events, recorders)
             _check_node(node, state_of, recorders)
-            # and it still works: a good sample after all that gives a valid output
-            k = 10 ** 7 + 1
-            _drive(node, _good_sample(k, rng), recorders)
+            # and it still works: good samples far from all that become the timeline (one
+            # alone is implausible) and give a valid output
+            first = 10 ** 7 + 1
+            for k in range(first, first + NEW_TIMELINE_SAMPLES):
+                _drive(node, _good_sample(k, rng), recorders)
             _check_node(node, state_of, recorders)
-            assert node.last_k == k, f'a good sample {k} after the sequence was not processed'
+            assert node.last_k == k, f'good samples {first}..{k} after it were not processed'
         finally:
             node.destroy_node()
 
@@ -383,20 +385,39 @@ ASM_EVENTS = st.lists(st.tuples(st.sampled_from(['a', 'b', 'c', 'd', 'x']),
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)
-@given(events=ASM_EVENTS, hold=st.booleans(), max_pending=st.integers(1, 8))
+@given(events=ASM_EVENTS, hold=st.booleans(), max_pending=st.integers(1, 8),
+       max_jump=st.sampled_from([None, 3, 20]))
 def test_assembler_emits_each_sample_once_in_order_with_its_required_inputs(
-        events, hold, max_pending):
-    """Any arrival order: emitted k strictly increase, required inputs present, bounded."""
+        events, hold, max_pending, max_jump):
+    """
+    Any arrival order: k strictly increase within a run, required inputs present, bounded.
+
+    With a ``max_jump``, an emitted sample is that far from the one before only after a
+    resynchronisation.
+    """
     clock = T.SampleClock(DT_NS * 1e-9)
     out = []
     asm = SampleAssembler(clock, ['a', 'b'], ['c', 'd'],
                           lambda k, parts, held: out.append((k, dict(parts), held)),
-                          hold=hold, max_pending=max_pending)
+                          hold=hold, max_pending=max_pending, max_jump=max_jump,
+                          on_timeline=lambda event, *_: out.append(event))
     for topic, ns in events:
         asm.put(topic, ns, (topic, ns))
         assert len(asm.pending) <= max_pending + 1
-    ks = [k for k, _, _ in out]
-    assert ks == sorted(set(ks)), ks
+    runs = [[]]
+    for item in out:
+        if item == 'new_run':
+            runs.append([])
+        elif item != 'implausible':
+            runs[-1].append(item)
+    for run in runs:
+        ks = [item[0] for item in run if item != 'resync']
+        assert ks == sorted(set(ks)), ks
+        if max_jump is not None:
+            for before, item in zip(run, run[1:]):
+                if item != 'resync' and before != 'resync':
+                    assert item[0] - before[0] <= max_jump, (before[0], item[0])
+    out = [item for run in runs for item in run if item != 'resync']
     for k, parts, held in out:
         assert {'a', 'b'} <= set(parts), (k, parts)
         assert set(parts) == {'a', 'b', 'c', 'd'}, (k, parts)

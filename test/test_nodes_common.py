@@ -298,14 +298,14 @@ def test_after_the_end_of_a_run_the_next_plant_stamp_starts_a_new_one():
     assert events == [('new_run', 'a', 3, 4)] and out[-1] == (3, 3, frozenset())
 
 
-def test_the_first_sample_may_be_anywhere_and_a_far_one_waiting_is_dropped():
+def test_the_first_sample_may_be_anywhere_and_a_far_one_waiting_is_never_completed():
     asm, out, events = _timeline()
     asm.put('a', 10 ** 6 * DT_NS, 'future')           # before any sample: taken, waits
     _sample(asm, 500)                                 # a node started mid-run
-    assert out == [(500, 500, frozenset())] and not asm.pending and asm.implausible == 1
+    assert out == [(500, 500, frozenset())] and asm.implausible == 0
     asm.put('c', 10 ** 6 * DT_NS, 'future')
     _sample(asm, 501)
-    assert out[-1][0] == 501 and asm.implausible == 2
+    assert out[-1] == (501, 501, frozenset()) and asm.implausible == 1
 
 
 def _run_message(k, running):

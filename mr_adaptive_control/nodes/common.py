@@ -359,7 +359,7 @@ class SampleAssembler:
     the first required stamp after :meth:`end_run`. A new run forgets every pending and held
     value. ``on_timeline(event, topic, k, last)`` hears of each: ``'implausible'``,
     ``'resync'``, ``'new_run'``. Before the first emitted sample any stamp is taken (a node
-    may start mid-run); pending ones beyond ``max_jump`` of that first one are then dropped.
+    may start mid-run); a far one taken then waits, and its later messages are implausible.
 
     :meth:`put` takes a value with its stamp in integer nanoseconds (the nodes' raw-CDR
     path); :meth:`add` takes a typed message (stamp from its header) and stores
@@ -518,12 +518,6 @@ class SampleAssembler:
         self._emit(j, parts, frozenset(held))
 
     def _emit(self, k, parts, held):
-        if self.last_emitted < 0 and self.pending:
-            # the first sample of a timeline: whatever waits far beyond it is implausible
-            far = [j for j in self.pending if j > k + self.max_jump]
-            for j in far:
-                del self.pending[j]
-            self.implausible += len(far)
         self.last_emitted = k
         self._candidate = None
         self.emitted += 1
@@ -616,6 +610,7 @@ class SampleNode(Node):
                                          max_jump=max_jump(self.params),
                                          on_timeline=self._on_timeline)
         self.run_end_k = None
+        self._implausible_reported = -math.inf
         self.samples = 0
         self.fail_safe_samples = 0
         self.errors = 0
@@ -664,7 +659,11 @@ class SampleNode(Node):
         t, t_last = self.sample_clock.t(k), self.sample_clock.t(last)
         diag = self.diag
         if event == 'implausible':
-            if diag.level <= WARN:
+            # at most one report a second (each is counted): a stream of them, even during a
+            # fail-safe, costs no /diagnostics message per sample
+            now = time.monotonic()
+            if now - self._implausible_reported >= 1.0:
+                self._implausible_reported = now
                 diag.report(WARN, f'implausible stamp {t:.9g} s on {topic} (last sample '
                             f'{t_last:.9g} s): rejected')
             return
