@@ -131,7 +131,7 @@ LQG_STATE = Topic(
     'force_command (N), estimated_x1 (m), estimated_xd1 (m/s) [, voltage (V)] in position')
 PLANT_RUNNING = Topic(
     '/plant/running', 'sensor_msgs/msg/JointState', RUN_QOS, 'plant',
-    'the plant\'s run in position[0], name running: 1 from the run\'s first sample on (stamp'
+    "the plant's run in position[0], name running: 1 from the run's first sample on (stamp"
     ' t_0), 0 once its last sample is out (stamp t_N: the run has ended); transient local')
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS, 'every node',

@@ -445,13 +445,13 @@ class SampleAssembler:
                 self._emit_held(j)
 
     def end_run(self):
-        """The run has ended: drop what is pending; the next required stamp starts a new run."""
+        """End the run: drop what is pending; the next required stamp starts a new run."""
         self.pending.clear()
         self._candidate = None
         self._ended = True
 
     def _admit(self, topic, k):
-        """Apply the timeline rules (see the class) to a stamp off it; return whether to take it."""
+        """Apply the timeline rules (see the class) to a stamp off it; return whether to use it."""
         last = self.last_emitted
         required = topic in self._required
         if self._ended:
