@@ -88,8 +88,7 @@ def test_mcap_layout(tmp_path):
         for channel in summary.channels.values():
             assert channel.message_encoding == 'cdr'
             qos = yaml.safe_load(channel.metadata['offered_qos_profiles'])
-            assert qos[0]['depth'] == contract.SAMPLE_QOS.depth or channel.topic in (
-                '/clock', '/diagnostics')
+            assert qos[0]['depth'] == contract.BY_NAME[channel.topic].qos.depth
             assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
         names = {m.name for m in reader.iter_metadata()}
         assert {'rosbag2', 'mr_adaptive_control'} <= names

@@ -24,6 +24,10 @@ publishes the result stamped with the sample's own t_k.
   period cost the inverse controller about a fifth of its CPU in wake-ups at 1 kHz, 35-39 %
   of a core against 27-30 % without; the plant applies its own fail-safe after exactly
   ``timeout_periods`` periods without a voltage.)
+- Runs: a stamp far beyond the last sample is implausible (rejected, counted, WARN), a plant
+  stamp back at the start is a new run (core objects rebuilt), consistent jumps are followed
+  (:class:`SampleAssembler`); after the plant's ``/plant/running`` says the run has ended
+  the node is idle (no watchdog fail-safe) until the next run's first sample.
 - Parameters: every value is checked when declared and when set (``Param.check`` plus a dry
   run of the node's core-object builder), so a bad value is refused with the core's
   ``ConfigError`` message naming the parameter and the rule. ``main`` prints one line and
@@ -677,8 +681,8 @@ class SampleNode(Node):
         self.last_sample_wall = time.monotonic()    # the watchdog guards the new run from now
         if self._watch_stale:
             self._set_watch(False)
-        diag.report(OK, f'new run from {t:.9g} s (last sample was {t_last:.9g} s): '
-                    'algorithm reset')
+        since = f' (last sample was {t_last:.9g} s)' if last >= 0 else ''
+        diag.report(OK, f'new run from {t:.9g} s{since}: algorithm reset')
         diag.publish()
 
     def _on_run(self, msg):
