@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 3000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 27339
+  message_count: 27322
   topics_with_message_count:
   - topic_metadata:
       name: /ground/acceleration
@@ -118,6 +118,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
     message_count: 3001
   - topic_metadata:
+      name: /structure/measurement
+      type: sensor_msgs/msg/JointState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 50
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 0
+          nsec: 0
+        lifespan:
+          sec: 0
+          nsec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          sec: 0
+          nsec: 0
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+    message_count: 0
+  - topic_metadata:
       name: /damper/force_command
       type: geometry_msgs/msg/WrenchStamped
       serialization_format: cdr
@@ -228,6 +250,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
     message_count: 0
   - topic_metadata:
+      name: /plant/running
+      type: sensor_msgs/msg/JointState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 0
+          nsec: 0
+        lifespan:
+          sec: 0
+          nsec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          sec: 0
+          nsec: 0
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+    message_count: 2
+  - topic_metadata:
       name: /diagnostics
       type: diagnostic_msgs/msg/DiagnosticArray
       serialization_format: cdr
@@ -248,7 +292,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 29
+    message_count: 10
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -281,13 +325,14 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 0
-    message_count: 27339
+    message_count: 27322
   custom_data:
     mr_adaptive_control.version: 0.1.0
     scenario: el-centro-x5
     run_parameters: '{"rate_hz": 1000.0, "lockstep": false, "timeout_periods": 3,
-      "fail_safe_voltage": 0.0, "diagnostics_period": 1.0, "structure.masses": [98.3,
-      98.3, 98.3], "structure.damping": [125.0, 50.0, 50.0], "structure.stiffness":
+      "fail_safe_voltage": 0.0, "diagnostics_period": 1.0, "intra_process": true,
+      "sample_reliability": "reliable", "sensor_bundle": false, "structure.masses":
+      [98.3, 98.3, 98.3], "structure.damping": [125.0, 50.0, 50.0], "structure.stiffness":
       [526000.0, 684000.0, 684000.0], "structure.damper_floor": 1, "v_max": 2.25,
       "damper.model": "seed", "mismatch.mass": 1.0, "mismatch.damping": 1.0, "mismatch.stiffness":
       1.0, "excitation": "el-centro", "excitation.scale": 1.0, "excitation.time_scale":
