@@ -639,7 +639,8 @@ def _payloads(namespace=''):
              T.LQG_STATE.name: (4, 0)}
     out = []
     for topic in T.CONTRACT:
-        if topic in (T.DIAGNOSTICS, T.CLOCK, T.STRUCTURE_MEASUREMENT):   # no bundle by default
+        # not at the sample rate (no bundle by default)
+        if topic in (T.DIAGNOSTICS, T.CLOCK, T.STRUCTURE_MEASUREMENT, T.PLANT_RUNNING):
             continue
         msg = T.message_class(topic)()
         if topic.name in sizes:
