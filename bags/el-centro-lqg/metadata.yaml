@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 3000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 27317
+  message_count: 27325
   topics_with_message_count:
   - topic_metadata:
       name: /ground/acceleration
@@ -250,6 +250,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
     message_count: 3001
   - topic_metadata:
+      name: /plant/running
+      type: sensor_msgs/msg/JointState
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 1
+        reliability: reliable
+        durability: transient_local
+        deadline:
+          sec: 0
+          nsec: 0
+        lifespan:
+          sec: 0
+          nsec: 0
+        liveliness: system_default
+        liveliness_lease_duration:
+          sec: 0
+          nsec: 0
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
+    message_count: 2
+  - topic_metadata:
       name: /diagnostics
       type: diagnostic_msgs/msg/DiagnosticArray
       serialization_format: cdr
@@ -270,7 +292,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 7
+    message_count: 13
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -303,7 +325,7 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 0
-    message_count: 27317
+    message_count: 27325
   custom_data:
     mr_adaptive_control.version: 0.1.0
     scenario: el-centro-x5
@@ -323,7 +345,10 @@ rosbag2_bagfile_information:
       0.5, "identifier.lambda_2": 1.0, "identifier.rho": 1.0, "identifier.observer_gain":
       0.0, "identifier.sigma_1_min": 10.0, "identifier.sigma_1_max": 10000.0, "identifier.s0a0_min":
       50.0, "identifier.scale": [0.001, 0.001, 0.0001, 0.1, 0.1], "identifier.trace_max":
-      1000000.0, "identifier.known_s0a0": 600.0, "identifier.voltage_lag": 0.0, "reference.omega":
+      1000000.0, "identifier.known_s0a0": 600.0, "identifier.voltage_lag": 0.0, "identifier.sigma_a_max":
+      1500000.0, "identifier.sigma_0_max": 6000000.0, "identifier.sigma_b_max": 50000.0,
+      "identifier.s0a0_max": 1200.0, "identifier.force_max": 50000.0, "identifier.stroke_rate_max":
+      2.0, "identifier.stroke_accel_max": 50.0, "identifier.epsilon_max": 500.0, "reference.omega":
       0.5, "reference.zeta": 0.7, "reference.kappa": 10000.0, "reference.gain": [100000000000.0,
       100000000000.0, 100000.0, 100000.0, 100000.0], "reference.theta_0": [0.0, 0.0,
       0.0, 0.0, 0.0], "reference.theta_min": [0.0, -1368000.0, 0.0, -100.0, 0.0],

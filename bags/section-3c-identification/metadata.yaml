@@ -161,6 +161,9 @@ rosbag2_bagfile_information:
       0.5, "identifier.lambda_2": 1.0, "identifier.rho": 1.0, "identifier.observer_gain":
       0.0, "identifier.sigma_1_min": 10.0, "identifier.sigma_1_max": 10000.0, "identifier.s0a0_min":
       50.0, "identifier.scale": [0.001, 0.001, 0.0001, 0.1, 0.1], "identifier.trace_max":
-      1000000.0, "identifier.known_s0a0": 600.0, "identifier.voltage_lag": 0.0, "rate_hz":
+      1000000.0, "identifier.known_s0a0": 600.0, "identifier.voltage_lag": 0.0, "identifier.sigma_a_max":
+      1500000.0, "identifier.sigma_0_max": 6000000.0, "identifier.sigma_b_max": 50000.0,
+      "identifier.s0a0_max": 1200.0, "identifier.force_max": 50000.0, "identifier.stroke_rate_max":
+      2.0, "identifier.stroke_accel_max": 50.0, "identifier.epsilon_max": 500.0, "rate_hz":
       1000.0, "damper.model": "seed"}'
   ros_distro: jazzy
