@@ -16,7 +16,6 @@ it at its next turn, never inside a callback, and shutdown is never cut short.
 
 import importlib
 import signal
-import sys
 import threading
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
