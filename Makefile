@@ -6,7 +6,8 @@
 #   make test    venv + build, then pytest over test/ (slow tests included)
 #   make lint    the ament flake8 and pep257 tests only
 #   make demo    venv + build, then `python -m mr_adaptive_control demo`   (ARGS=... passes on)
-#   make bench   venv + build, then `python -m mr_adaptive_control bench`  (ARGS=... passes on)
+#   make bench   venv + build, then `python -m mr_adaptive_control bench`  (ARGS=... passes on;
+#                no machine setting changes unless ARGS=--tune-host)
 #   make bags    venv + build, then regenerate the example bags in bags/ (through the graph)
 #   make clean   remove build/ install/ log/ and caches (never the venv)
 
@@ -49,7 +50,7 @@ USER_ROS = ROS_DOMAIN_ID="$${ROS_DOMAIN_ID:-$$(( $$$$ % 101 + 1 ))}" \
 .PHONY: venv setup set-up build test lint demo bench bags clean help
 
 help:
-	@sed -n '3,12s/^# \{0,1\}//p' $(firstword $(MAKEFILE_LIST))
+	@sed -n '3,13s/^# \{0,1\}//p' $(firstword $(MAKEFILE_LIST))
 
 venv setup set-up: $(VENV_STAMP)
 

@@ -297,9 +297,10 @@ def cmd_robustness(args):
 
 
 def cmd_bench(args):
-    """Run the benchmark suite (see mr_adaptive_control/bench.py)."""
-    from mr_adaptive_control import bench
-    return bench.main(args)
+    """Run the benchmarks (see mr_adaptive_control/benchmarks/command.py)."""
+    # imported here: the benchmarks load rclpy and the node graph, which no other command needs
+    from mr_adaptive_control.benchmarks import command
+    return command.main(args)
 
 
 def _add_scenario_options(parser):
@@ -383,6 +384,10 @@ def build_parser():
     bench.add_argument('--startup', type=int, metavar='N',
                        help='only the start-up rows: seconds from exec until an executable is'
                        ' in the graph, N starts per discovery setting')
+    bench.add_argument('--tune-host', action='store_true',
+                       help='let the real-time rows change a machine setting: the KVM guest\'s'
+                       ' idle polling (/sys/module/haltpoll/parameters/guest_halt_poll_ns, '
+                       'MRAC_HALT_POLL_NS or 1 ms, 0 for the rows without it; restored after)')
     bench.set_defaults(func=cmd_bench)
     from mr_adaptive_control.bag import commands as bag_commands
     bag_commands.register(sub)

@@ -2,24 +2,24 @@
 
 import math
 
-from mr_adaptive_control import bench_graph as B
+from mr_adaptive_control.benchmarks import graph, host, real_time, tables
 
 
 def test_steal_share_is_the_hosts_share_of_the_cpu_ticks_in_the_window(monkeypatch):
-    monkeypatch.setattr(B, '_cpu_ticks', lambda: (130, 2000))
-    assert B._steal_share((30, 1000)) == 0.1
-    assert math.isnan(B._steal_share(None))
-    assert math.isnan(B._steal_share((130, 2000)))      # no tick passed
+    monkeypatch.setattr(host, 'cpu_ticks', lambda: (130, 2000))
+    assert host.steal_share((30, 1000)) == 0.1
+    assert math.isnan(host.steal_share(None))
+    assert math.isnan(host.steal_share((130, 2000)))      # no tick passed
 
 
 def test_this_machine_reports_cpu_ticks():
-    ticks = B._cpu_ticks()
+    ticks = host.cpu_ticks()
     assert ticks is None or 0 <= ticks[0] <= ticks[1]
 
 
 def test_real_time_row_prints_steal_and_the_goal_verdict():
     lines, results = [], {}
-    table = B._Table(lines.append, results)
+    table = tables.RealTimeTable(lines.append, results)
     table.header()
     row = {'p50_ms': 0.5, 'p99_ms': 0.9, 'max_ms': 3.0, 'jitter_p99_ms': 0.1,
            'late_share': 0.004, 'missing': 0, 'host_steal_share': 0.0123,
@@ -36,30 +36,30 @@ def test_real_time_row_prints_steal_and_the_goal_verdict():
 def test_idle_polling_sets_the_guest_halt_poll_time_and_restores_it(tmp_path, monkeypatch):
     knob = tmp_path / 'guest_halt_poll_ns'
     knob.write_text('0\n')
-    with B.idle_polling(200000, str(knob)) as text:
+    with host.idle_polling(200000, str(knob)) as text:
         assert knob.read_text() == '200000' and text == '200000 ns (was 0, restored after)'
-        with B.idle_polling(0, str(knob)) as inner:             # a control row inside
+        with host.idle_polling(0, str(knob)) as inner:          # a control row inside
             assert knob.read_text() == '0' and inner.startswith('0 ns (was 200000')
         assert knob.read_text() == '200000'
     assert knob.read_text() == '0'
-    with B.idle_polling(None, str(knob)) as text:
+    with host.idle_polling(None, str(knob)) as text:
         assert text == '0 ns' and knob.read_text() == '0'
-    with B.idle_polling(5, str(tmp_path / 'absent')) as text:
+    with host.idle_polling(5, str(tmp_path / 'absent')) as text:
         assert text == 'no haltpoll cpuidle driver'
 
     def refuse(path, value):
         raise PermissionError(13, 'Permission denied')
-    monkeypatch.setattr(B, '_write_number', refuse)
-    with B.idle_polling(5, str(knob)) as text:
+    monkeypatch.setattr(host, '_write_number', refuse)
+    with host.idle_polling(5, str(knob)) as text:
         assert text == '0 ns (setting 5 refused: Permission denied)'
 
 
 def test_halt_poll_time_comes_from_the_environment(monkeypatch):
     monkeypatch.delenv('MRAC_HALT_POLL_NS', raising=False)
-    assert B.halt_poll_ns() == B.DEFAULT_HALT_POLL_NS
+    assert host.halt_poll_ns() == host.DEFAULT_HALT_POLL_NS
     for value, expected in (('0', 0), ('250000', 250000), ('keep', None), ('-1', None)):
         monkeypatch.setenv('MRAC_HALT_POLL_NS', value)
-        assert B.halt_poll_ns() == expected
+        assert host.halt_poll_ns() == expected
 
 
 def test_series_command_runs_the_four_process_row_and_writes_every_run(
@@ -76,7 +76,7 @@ def test_series_command_runs_the_four_process_row_and_writes_every_run(
     assert proc.returncode == 0, proc.stdout + proc.stderr
     results = json.loads(out.read_text())
     (run,) = results['runs']
-    from mr_adaptive_control.bench_graph import VARIANTS
+    from mr_adaptive_control.benchmarks.real_time import VARIANTS
     assert set(run) == {'floor', 'graph', 'graph, no halt polling'} | {
         f'graph, {name}' for name in VARIANTS} == set(results['met'])
     for row in run.values():
@@ -96,10 +96,11 @@ def test_the_four_process_rows_run_what_config_separate_processes_sets():
     with open(os.path.join(repo, 'config', 'separate_processes.yaml')) as f:
         params = yaml.safe_load(f)['/**']['ros__parameters']
     assert set(params) == {'sample_reliability', 'sensor_bundle'}
-    assert (params['sample_reliability'], params['sensor_bundle']) == B.SEPARATE_PROCESSES
+    assert (params['sample_reliability'], params['sensor_bundle']) == (
+        real_time.SEPARATE_PROCESSES)
 
 
 def test_series_runs_its_rows_in_a_rotated_order():
     kinds = ['floor', 'graph', 'graph, best_effort']
-    assert [B.rotated(kinds, i) for i in range(4)] == [
+    assert [graph.rotated(kinds, i) for i in range(4)] == [
         kinds, kinds[1:] + kinds[:1], kinds[2:] + kinds[:2], kinds]

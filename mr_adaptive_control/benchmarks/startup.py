@@ -5,11 +5,10 @@ Each row starts one executable N times, exactly as ``ros2 run`` does, and measur
 time from ``exec`` until a probe node in this process sees its name in the graph (what
 ``ros2 node list --no-daemon`` asks), under one discovery setting: localhost only
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, what the tests use) and the ROS default (subnet,
-multicast). The time
-includes the process's own start-up (Python imports, numba's cache, the node's parameters)
-as well as discovery; a row of the same executable and a bare ``rclpy`` node shows which of
-the two dominates. The probe and the executable share the setting and a fresh domain per row.
-This is a benchmark, not a test: nothing here asserts.
+multicast). The time includes the process's own start-up (Python imports, numba's cache, the
+node's parameters) as well as discovery; a row of the same executable and a bare ``rclpy`` node
+shows which of the two dominates. The probe and the executable share the setting and a fresh
+domain per row.
 """
 
 import contextlib
@@ -20,6 +19,10 @@ import sys
 import time
 
 import numpy as np
+import rclpy
+from rclpy.node import Node
+
+from mr_adaptive_control.harness import package_prefix
 
 #: (label, environment) of the discovery settings measured.
 SETTINGS = (
@@ -35,8 +38,6 @@ _DISCOVERY_KEYS = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_STATIC_PEERS', 'ROS_DOM
 
 def _visible_after(command, node_name, env, timeout):
     """Start ``command``; return the seconds until ``node_name`` is in the graph (or None)."""
-    import rclpy
-    from rclpy.node import Node
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     probe = Node('startup_probe', context=context, start_parameter_services=False)
@@ -78,7 +79,6 @@ def _discovery(variables, domain):
 
 def run(count, executables=('plant', 'inverse_controller')):
     """Measure every setting x executable ``count`` times; print a table; return the dict."""
-    from mr_adaptive_control.harness import package_prefix
     prefix = package_prefix()
     commands = [('bare rclpy node', [sys.executable, '-c', BARE_NODE], 'bare_rclpy')]
     commands += [(exe, [os.path.join(prefix, 'lib', 'mr_adaptive_control', exe),
