@@ -385,7 +385,7 @@ def build_parser():
                        help='only the start-up rows: seconds from exec until an executable is'
                        ' in the graph, N starts per discovery setting')
     bench.add_argument('--tune-host', action='store_true',
-                       help='let the real-time rows change a machine setting: the KVM guest\'s'
+                       help="let the real-time rows change a machine setting: the KVM guest's"
                        ' idle polling (/sys/module/haltpoll/parameters/guest_halt_poll_ns, '
                        'MRAC_HALT_POLL_NS or 1 ms, 0 for the rows without it; restored after)')
     bench.set_defaults(func=cmd_bench)

@@ -128,3 +128,21 @@ def test_tune_host_sets_the_halt_poll_time_for_the_rows_and_restores_it(sys_file
     results = json.loads(out.read_text())['graph']
     assert results['host_tuned'] is True
     assert results['guest_halt_poll'] == '1000000 ns (was 0, restored after)'
+
+
+def test_untuned_rows_say_the_machines_setting_and_what_the_flag_would_change(tmp_path):
+    knob = tmp_path / 'guest_halt_poll_ns'
+    knob.write_text('0\n')
+    untuned = host.HostTuning(False, str(knob))
+    with untuned.idle_polling(1_000_000) as text:
+        assert text == '0 ns, not tuned' and knob.read_text() == '0\n'
+    with untuned.idle_polling(0) as text:
+        assert text == '0 ns'
+    assert untuned.note(1_000_000) == (
+        "host not tuned: guest halt polling left at the machine's 0 ns; --tune-host would "
+        'set it to 1000000 ns for the real-time rows (0 ns for the rows without halt '
+        f'polling) and restore it after, by writing {knob}')
+    absent = host.HostTuning(False, str(tmp_path / 'absent'))
+    with absent.idle_polling(1_000_000) as text:
+        assert text == 'no haltpoll cpuidle driver'
+    assert 'would change nothing here' in absent.note(1_000_000)

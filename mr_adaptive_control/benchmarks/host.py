@@ -155,7 +155,7 @@ def idle_polling_left_as_is(ns, path=HALT_POLL_PATH):
     """
     Run the block under the machine's own guest halt polling; never write it.
 
-    Yields the setting in force, as text, with what tuning to ``ns`` would have set.
+    Yields the setting in force, as text, marked "not tuned" where tuning would set ``ns``.
     """
     try:
         before = _read_number(path)
@@ -165,7 +165,7 @@ def idle_polling_left_as_is(ns, path=HALT_POLL_PATH):
     if ns is None or ns == before:
         yield f'{before} ns'
     else:
-        yield f'{before} ns (not tuned: --tune-host would set {ns} ns)'
+        yield f'{before} ns, not tuned'
 
 
 class HostTuning:
@@ -194,6 +194,6 @@ class HostTuning:
             return ('host not tuned: --tune-host would change nothing here (no haltpoll '
                     'cpuidle driver)')
         planned = 'leave it as it is (MRAC_HALT_POLL_NS)' if ns is None else f'set it to {ns} ns'
-        return (f'host not tuned: guest halt polling left at the machine\'s {current} ns; '
+        return (f"host not tuned: guest halt polling left at the machine's {current} ns; "
                 f'--tune-host would {planned} for the real-time rows (0 ns for the rows '
                 f'without halt polling) and restore it after, by writing {self.path}')
