@@ -473,7 +473,7 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     TimeoutError.
     """
     from mr_adaptive_control import scenario, strategies
-    from mr_adaptive_control.nodes import builders
+    from mr_adaptive_control import builders
     values = strategies.scenario_values(strategy, **overrides)
     clock = T.SampleClock.from_rate(values['rate_hz'])
     if duration is None:

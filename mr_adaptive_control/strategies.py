@@ -1,16 +1,16 @@
 """
 The control strategies of the paper's comparison, built from one flat parameter dict.
 
-The values dict has the same keys as the nodes' ROS parameters (``nodes/builders.py`` owns the
-key -> core-object mapping), so an offline run and a graph run of the same scenario build the
+The values dict has the same keys as the nodes' ROS parameters (the rows of
+:mod:`mr_adaptive_control.params`, which validate them; :mod:`mr_adaptive_control.builders`
+maps them to core objects), so an offline run and a graph run of the same scenario build the
 very same core objects from the very same values.
 """
 
+from mr_adaptive_control import builders, params
 from mr_adaptive_control.core.adaptive import InverseControlLoop
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes import builders
-from mr_adaptive_control.nodes.common import shared_table
 
 #: Strategy names, in the order the comparison table lists them.
 STRATEGIES = ('none', 'passive-off', 'passive-on', 'lqg', 'clipped-optimal', 'adaptive')
@@ -18,9 +18,7 @@ STRATEGIES = ('none', 'passive-off', 'passive-on', 'lqg', 'clipped-optimal', 'ad
 
 def default_values():
     """Every parameter of every node at its default (one dict, shared keys once)."""
-    rows = (shared_table() + builders.plant_table() + builders.identifier_table()
-            + builders.reference_table() + builders.inverse_table() + builders.lqg_table())
-    return {row.name: row.default for row in rows}
+    return params.defaults()
 
 
 def scenario_values(strategy, **overrides):
@@ -29,10 +27,7 @@ def scenario_values(strategy, **overrides):
         raise ConfigError(f'controller must be one of {", ".join(STRATEGIES)}, '
                           f'got {strategy!r}')
     values = default_values()
-    unknown = set(overrides) - set(values)
-    if unknown:
-        raise ConfigError(f'unknown parameter(s): {", ".join(sorted(unknown))}')
-    values.update(overrides)
+    values.update(params.validate(overrides))
     if strategy == 'none':
         values['damper.model'] = 'none'
     if strategy == 'clipped-optimal':

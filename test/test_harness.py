@@ -6,7 +6,7 @@ import pytest
 from mr_adaptive_control.core import runner
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.harness import Graph, live_threads
-from mr_adaptive_control.nodes import builders
+from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.common import ERROR, OK
 
 FIELDS = ('x', 'xd', 'abs_acc', 'ground_acc', 'force', 'voltage', 'stroke', 'stroke_rate')

@@ -385,7 +385,7 @@ def _shipped_bag_inputs():
     import os
     from mr_adaptive_control.bag.identify import _inputs, identifier_values, run_parameters
     from mr_adaptive_control.bag.reader import open_bag
-    from mr_adaptive_control.nodes import builders
+    from mr_adaptive_control import builders
     bag = open_bag(os.path.join(os.path.dirname(__file__), '..', 'bags', 'el-centro-adaptive'))
     values = identifier_values(run_parameters(bag.custom_data))
     _, rate, force, voltage = _inputs(bag)

@@ -6,7 +6,7 @@ import pytest
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes.common import clip_voltage, ERROR, Param, SampleAssembler
+from mr_adaptive_control.nodes.common import clip_voltage, ERROR, SampleAssembler
 
 
 class _Msg:
@@ -63,10 +63,12 @@ def test_published_voltage_is_always_inside_the_range(value, expected):
 
 
 def test_param_validation_names_the_parameter_and_rule():
-    spec = Param('rate_hz', 1000.0, 'rate', 1.0, 10.0)
+    from mr_adaptive_control.nodes.parameters import descriptor
+    from mr_adaptive_control.params import Param
+    spec = Param('rate_hz', 1000.0, 'Hz', 'rate', 1.0, 10.0)
     with pytest.raises(ConfigError, match=r'rate_hz must be in \[1.0, 10.0\]'):
         spec.validate(20.0)
-    assert spec.descriptor().floating_point_range[0].to_value == 10.0
+    assert descriptor(spec).floating_point_range[0].to_value == 10.0
 
 
 @pytest.fixture

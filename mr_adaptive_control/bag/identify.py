@@ -5,7 +5,7 @@ Design note: the inputs are what the ``damper_identifier`` node subscribes to, j
 stamp: the stroke rate (``velocity`` of the ``damper_stroke`` entry of ``/structure/state``), the
 force (``/damper/force``) and the voltage applied over the previous sample
 (``/damper/applied_voltage``). The identifier is the core ``AdaptiveIdentifier`` built by
-``nodes.builders.build_identifier`` from the node's parameter defaults, overridden by the
+``builders.build_identifier`` from the node's parameter defaults, overridden by the
 ``identifier.*``, ``v_max`` and ``rate_hz`` entries of the ``run_parameters`` JSON the bag's
 ``custom_data`` holds (every bag this package writes has it), so a bag re-identifies with the
 parameters it was recorded with, and then by the ones given on the command line (``-p``, the node's
@@ -24,9 +24,15 @@ import math
 
 import numpy as np
 
+from mr_adaptive_control import builders, params
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.bag.series import aligned, peak_scaled_difference, read_series
 from mr_adaptive_control.bag.series import SAME_RESULT, Series
+from mr_adaptive_control.core import metrics as met
+from mr_adaptive_control.core.dampers import make_damper
+from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
+from mr_adaptive_control.core.signals import Measurement
+from mr_adaptive_control.core.validation import ConfigError
 
 STATE = '/structure/state'
 FORCE = '/damper/force'
@@ -58,26 +64,17 @@ def identifier_values(recorded, overrides=None):
     An override is checked like a ``--ros-args -p`` of the node: an unknown name, a value of
     the wrong type or out of its range raises ConfigError naming the parameter and the rule.
     """
-    from mr_adaptive_control.core.validation import ConfigError
-    from mr_adaptive_control.nodes import builders
-    rows = {row.name: row for row in builders.identifier_table()}
-    values = {name: row.default for name, row in rows.items()}
+    names = params.NODES['damper_identifier']
+    values = params.defaults(names)
     values['rate_hz'] = None
     for key in list(values):
         if key in recorded:
             values[key] = recorded[key]
     for key, value in (overrides or {}).items():
-        row = rows.get(key)
-        if row is None:
+        if key not in names:
             raise ConfigError(f'unknown identifier parameter {key!r} (known: '
-                              f'{", ".join(sorted(rows))})')
-        if isinstance(row.default, float) and isinstance(value, int) and not isinstance(
-                value, bool):
-            value = float(value)
-        if type(value) is not type(row.default):
-            raise ConfigError(f'{key} must be a {type(row.default).__name__}, got {value!r}')
-        row.validate(value)
-        values[key] = value
+                              f'{", ".join(sorted(names))})')
+        values[key] = params.PARAMETERS[key].validate(value)
     return values
 
 
@@ -112,10 +109,6 @@ def identify(path, warn=None, overrides=None):
     carries no parameters gets a warning (through ``warn``, else in the result's
     ``warnings``) naming the package defaults it is judged with.
     """
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
-    from mr_adaptive_control.core.signals import Measurement
-    from mr_adaptive_control.core.validation import ConfigError
-    from mr_adaptive_control.nodes import builders
     overrides = dict(overrides or {})
     if overrides:
         try:
@@ -172,7 +165,6 @@ def _rms(values):
 
 def _summary(identifier, rows, t, fields, recorded):
     """Return final estimates, epsilon RMS and convergence numbers."""
-    from mr_adaptive_control.core import metrics as met
     theta = rows[:, :5]
     eps = rows[:, fields.index('epsilon')]
     final = theta[-1]
@@ -182,7 +174,6 @@ def _summary(identifier, rows, t, fields, recorded):
     truth_time = None
     truth = None
     if recorded.get('damper.model') == 'seed':
-        from mr_adaptive_control.core.dampers import make_damper
         truth = make_damper('seed').theta
         when = float(met.convergence_time(t, theta, truth, rel_tol=0.05))
         truth_time = when if math.isfinite(when) else None
@@ -226,7 +217,6 @@ def _compare(bag, ns, rows, fields):
 
 def format_identify(result):
     """Return the identify result as text."""
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 
     def num(value, fmt='.6g'):
         return '-' if value is None else format(value, fmt)

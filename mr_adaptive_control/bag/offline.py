@@ -39,6 +39,7 @@ import time
 
 import numpy as np
 
+from mr_adaptive_control import params
 from mr_adaptive_control.bag.samples import typestore
 from mr_adaptive_control.bag.writer import BagWriter
 
@@ -67,13 +68,7 @@ def run_bag_name(values, strategy, when=None):
 
 def _clock_period(values):
     """Return the plant node's ``clock_period`` (from ``values``, else its default; 0: none)."""
-    if 'clock_period' in values:
-        return float(values['clock_period'])
-    try:
-        from mr_adaptive_control.nodes import plant
-        return float(next(row.default for row in plant.NODE_TABLE if row.name == 'clock_period'))
-    except (ImportError, AttributeError, StopIteration):
-        return 0.0
+    return float(values.get('clock_period', params.PARAMETERS['clock_period'].default))
 
 
 def _clip(value, v_max, fail_safe):

@@ -120,9 +120,9 @@ def section_3c_bag(out, name=SECTION_3C, dt=1e-3, seconds=SECTION_3C_SECONDS, su
     from mr_adaptive_control.bag.writer import BagWriter
     from mr_adaptive_control.core.dampers import PaperDamper
     from mr_adaptive_control.core.signals import Measurement
-    from mr_adaptive_control.nodes import builders
+    from mr_adaptive_control import builders, params
     t, velocity, voltage = section_3c_inputs(dt, seconds)
-    values = {row.name: row.default for row in builders.identifier_table()}
+    values = params.defaults(params.NODES['damper_identifier'])
     values.update({'rate_hz': 1.0 / dt, 'damper.model': 'seed'})
     identifier = builders.build_identifier(values, dt)
     damper = PaperDamper()

@@ -73,3 +73,23 @@ def state_value(index, kind, doc):
 def state_slice(start, stop, doc):
     """Return a read-only property: a copy of ``self._state[start:stop]``."""
     return property(lambda self: self._state[start:stop].copy(), doc=doc)
+
+
+def carry_state(new, old):
+    """
+    Give ``new`` the run-time state of ``old``, an object of the same class; return ``new``.
+
+    Every core object keeps what it has learned and remembers in ``_state`` (its parameters in
+    ``_params``), so an object rebuilt with other parameters continues where the old one was,
+    e.g. an identifier whose gate changed keeps its estimate. A wrapped ``command`` object
+    (the clipped-optimal controller's LQG law) is carried too.
+    """
+    if type(new) is type(old) and not hasattr(new, '_state'):
+        return new                      # a stateless object (a constant voltage)
+    if type(new) is not type(old) or new._state.shape != old._state.shape:
+        raise ValueError(f'cannot carry the state of a {type(old).__name__} of state size '
+                         f'{old._state.shape} to a {type(new).__name__} of {new._state.shape}')
+    new._state[:] = old._state
+    if getattr(new, 'command', None) is not None:
+        carry_state(new.command, old.command)
+    return new

@@ -45,7 +45,6 @@ publishes the result stamped with the sample's own t_k.
   middleware's threads inherit it (refused quietly where the machine does not allow it).
 """
 
-from dataclasses import dataclass
 import gc
 import math
 import os
@@ -53,218 +52,21 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
+from mr_adaptive_control import params
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.core.jit import carry_state
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes import intra, process
+from mr_adaptive_control.nodes import intra, parameters, process
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR'}
-
-
-# -- parameters ------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Param:
-    """
-    One row of a node's parameter table.
-
-    ``default`` fixes the ROS type (float, int, bool, str or a homogeneous list of them);
-    ``low``/``high`` become a ROS FloatingPointRange/IntegerRange (both ends needed, as ROS
-    requires); ``check(name, value)`` raises ConfigError for rules ROS cannot express.
-    """
-
-    name: str
-    default: object
-    description: str
-    low: object = None
-    high: object = None
-    check: object = None
-    read_only: bool = False
-
-    def descriptor(self):
-        """Return the ParameterDescriptor of this row."""
-        desc = ParameterDescriptor(name=self.name, description=self.description,
-                                   read_only=self.read_only)
-        rules = []
-        if self.low is not None and self.high is not None:
-            if isinstance(self.default, float):
-                desc.floating_point_range = [FloatingPointRange(
-                    from_value=float(self.low), to_value=float(self.high), step=0.0)]
-            elif isinstance(self.default, int) and not isinstance(self.default, bool):
-                desc.integer_range = [IntegerRange(
-                    from_value=int(self.low), to_value=int(self.high), step=1)]
-        if self.check is not None and self.check.__doc__:
-            rules.append(self.check.__doc__.strip().splitlines()[0])
-        desc.additional_constraints = '; '.join(rules)
-        return desc
-
-    def validate(self, value):
-        """Raise ConfigError unless ``value`` satisfies this row's range and rule."""
-        if self.low is not None and isinstance(value, (int, float)) and not isinstance(
-                value, bool):
-            if not (self.low <= value <= (self.high if self.high is not None else math.inf)):
-                high = self.high if self.high is not None else 'inf'
-                raise ConfigError(f'{self.name} must be in [{self.low}, {high}], got {value!r}')
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f'{self.name} must be finite, got {value!r}')
-        if self.check is not None:
-            self.check(self.name, value)
-
-
-def one_of(*choices):
-    """Return a check accepting only ``choices``."""
-    def check(name, value):
-        if value not in choices:
-            raise ConfigError(f'{name} must be one of {", ".join(map(str, choices))}, '
-                              f'got {value!r}')
-    check.__doc__ = f'one of {", ".join(map(str, choices))}'
-    return check
-
-
-def _coerce_override(node, spec):
-    """
-    Turn an integer override of a float parameter into a float (YAML writes 1000, not 1000.0).
-
-    Only the node's own overrides are touched; anything else is left to ROS's type check.
-    """
-    override = node._parameter_overrides.get(spec.name)
-    if override is None:
-        return
-    value = override.value
-    if isinstance(spec.default, float) and isinstance(value, int) and not isinstance(
-            value, bool):
-        node._parameter_overrides[spec.name] = Parameter(spec.name, value=float(value))
-    elif isinstance(spec.default, list) and spec.default and isinstance(
-            spec.default[0], float) and isinstance(value, list) and all(
-            isinstance(v, int) and not isinstance(v, bool) for v in value):
-        node._parameter_overrides[spec.name] = Parameter(spec.name,
-                                                         value=[float(v) for v in value])
-
-
-def declare_table(node, table):
-    """
-    Declare every row of ``table`` on ``node``; return {name: value} after validation.
-
-    Raises ConfigError naming the parameter for a wrong type, a range or a rule violation.
-    """
-    values = {}
-    for spec in table:
-        _coerce_override(node, spec)
-        try:
-            node.declare_parameter(spec.name, spec.default, spec.descriptor())
-        except InvalidParameterTypeException as exc:
-            raise ConfigError(f'{spec.name} must be of type {type(spec.default).__name__} '
-                              f'({exc})') from None
-        except InvalidParameterValueException:
-            override = node._parameter_overrides.get(spec.name)
-            got = override.value if override is not None else None
-            raise ConfigError(f'{spec.name} must be in [{spec.low}, {spec.high}], '
-                              f'got {got!r}') from None
-        except ParameterException as exc:
-            raise ConfigError(f'{spec.name}: {exc}') from None
-        value = node.get_parameter(spec.name).value
-        if isinstance(value, (list, tuple)) or type(value).__name__ == 'array':
-            value = list(value)
-        spec.validate(value)
-        values[spec.name] = value
-    return values
-
-
-class ParameterGuard:
-    """
-    Refuse bad parameter sets with the rule's message; apply good ones through ``apply``.
-
-    ``build(values)`` is the node's core-object builder: it is run on the would-be values,
-    and any ConfigError it raises refuses the whole set. ``apply(values)`` is called after an
-    accepted set.
-    """
-
-    def __init__(self, node, table, values, build, apply=None):
-        self.node = node
-        self.table = {spec.name: spec for spec in table}
-        self.values = values
-        self.build = build
-        self.apply = apply
-        node.add_on_set_parameters_callback(self._on_set)
-
-    def _on_set(self, params):
-        candidate = dict(self.values)
-        try:
-            for param in params:
-                spec = self.table.get(param.name)
-                if spec is None:
-                    continue
-                value = param.value
-                if isinstance(value, (list, tuple)) or type(value).__name__ == 'array':
-                    value = list(value)
-                spec.validate(value)
-                candidate[param.name] = value
-            self.build(candidate)
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        except Exception as exc:  # noqa: B902 - a builder bug must not kill the node
-            return SetParametersResult(successful=False, reason=f'{type(exc).__name__}: {exc}')
-        self.values.update(candidate)
-        if self.apply is not None:
-            self.apply(dict(self.values))
-        return SetParametersResult(successful=True)
-
-
-def shared_table():
-    """Parameters every sample-driven node declares (shared keys of the params files)."""
-    return [
-        Param('rate_hz', 1000.0, 'sample rate of the plant and the graph (Hz); 1e9/rate_hz '
-              'must be a whole number of nanoseconds', 1.0, 100000.0,
-              check=_rate_check),
-        Param('lockstep', False, 'lockstep simulated time: process a sample only when every '
-              'input of its stamp has arrived (use with use_sim_time)'),
-        Param('timeout_periods', 3, 'inputs older than this many sample periods are stale: '
-              'fail-safe', 1, 100000),
-        Param('fail_safe_voltage', 0.0, 'voltage (V) applied or published on stale or '
-              'non-finite input (0 V = passive-off)', 0.0, 1000.0),
-        Param('diagnostics_period', 1.0, 'period (s, wall clock) of /diagnostics reports',
-              0.01, 3600.0),
-        Param('intra_process', True, 'deliver contract topics between nodes composed in one '
-              'process directly, writing to DDS only for readers elsewhere (nodes/intra.py)'),
-        Param('sample_reliability', 'reliable', 'QoS reliability of the sample-rate data '
-              'topics: reliable (no sample lost; lockstep needs it) or best_effort (real time '
-              'only: nothing retransmitted, less work per sample; a recorder needs the same)',
-              check=_reliability_check, read_only=True),
-        Param('sensor_bundle', False, 'the plant also publishes the five sensor topics of each '
-              'sample as one /structure/measurement message, and the controllers read that '
-              'instead: one delivery per sample instead of up to three (for controllers in '
-              'other processes)', read_only=True),
-    ]
-
-
-def _reliability_check(name, value):
-    """One of reliable, best_effort."""
-    T.check_reliability(value, name)
-
-
-def check_time_mode(values):
-    """Raise ConfigError if ``values`` ask for best-effort samples in lockstep."""
-    if values['lockstep'] and values['sample_reliability'] == 'best_effort':
-        raise ConfigError('sample_reliability: best_effort needs lockstep false (lockstep '
-                          'waits for every sample, so a lost one would stall the graph)')
-
-
-def _rate_check(name, value):
-    """1e9 / rate_hz must be a whole number of nanoseconds."""
-    try:
-        T.SampleClock.from_rate(value)
-    except ConfigError as exc:
-        raise ConfigError(str(exc).replace('rate_hz', name)) from None
 
 
 # -- diagnostics -----------------------------------------------------------------------------
@@ -299,6 +101,15 @@ class Diagnostics:
         self._published_at = -math.inf
         self._timer = node.create_timer(period, self.publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    @property
+    def period(self):
+        """Seconds between two periodic publications (settable: takes effect at once)."""
+        return self._timer.timer_period_ns / 1e9
+
+    @period.setter
+    def period(self, seconds):
+        self._timer.timer_period_ns = round(seconds * 1e9)
 
     def report(self, level, reason):
         """Set the level and reason; publish at once if the level rose (see the class)."""
@@ -544,14 +355,8 @@ def clip_voltage(value, v_max, fail_safe):
 
 
 # -- base class of the controller nodes ------------------------------------------------------
-#: Parameters every sample-driven node declares besides :func:`shared_table`.
-SAMPLE_TABLE = (
-    Param('max_stamp_jump', 0.1, 'a sample stamp more than this (s; at least timeout_periods '
-          'periods) past the last processed sample is implausible: rejected, counted, WARN. '
-          f'{NEW_TIMELINE_SAMPLES} consecutive plant samples that far off become the new '
-          'timeline, and a plant stamp back within it of 0 starts a new run (algorithm reset)',
-          0.0, 3600.0),
-)
+#: Live parameters the node itself takes (the core objects do not read them).
+NODE_LEVEL = frozenset({'diagnostics_period', 'max_stamp_jump'})
 
 
 def max_jump(values):
@@ -564,7 +369,7 @@ class SampleNode(Node):
     """
     Base of the sample-driven controller nodes.
 
-    Subclasses give ``TABLE`` (their own parameters), ``SENSORS`` (the plant's sensor topics
+    Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`), ``SENSORS`` (the plant's sensor topics
     their algorithm reads; default all five), ``SECONDARY`` (contract topics besides the
     plant's sensors), implement ``build(values)`` (returns the core objects, raising
     ConfigError) and ``compute(k, meas, parts, held)``; set ``PUBLISHES_VOLTAGE`` to get the
@@ -581,7 +386,7 @@ class SampleNode(Node):
     encoders of :mod:`mr_adaptive_control.topics` (:meth:`publish_raw`).
     """
 
-    TABLE = ()
+    SCHEMA = None
     SENSORS = T.MEASUREMENT_TOPICS
     SECONDARY = ()
     PUBLISHES_VOLTAGE = False
@@ -590,11 +395,13 @@ class SampleNode(Node):
     def __init__(self, name, **kwargs):
         self._destroyed = False
         super().__init__(name, **kwargs)
-        table = shared_table() + list(SAMPLE_TABLE) + list(self.TABLE)
-        self.params = declare_table(self, table)
-        check_time_mode(self.params)
+        names = params.NODES[self.SCHEMA]
+        self.params = parameters.declare(self, names)
+        # what the core objects are built from: next_run rows wait here for the next run
+        self.active = dict(self.params)
         self.core = self.build(self.params)
-        self.guard = ParameterGuard(self, table, self.params, self.build, self._rebuild)
+        self.parameters = parameters.LiveParameters(self, names, self.params, self._prepare,
+                                                    self._apply)
         self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
         self.lockstep = bool(self.params['lockstep'])
         self.timeout_periods = int(self.params['timeout_periods'])
@@ -654,10 +461,36 @@ class SampleNode(Node):
         raise NotImplementedError
 
     # machinery ---------------------------------------------------------------------------
-    def _rebuild(self, values):
-        self.core = self.build(values)
+    def _prepare(self, values, changed):
+        """
+        Return (values, core objects) for a live change, None if the core is not concerned.
+
+        A live change rebuilds the core objects from the active values and the new ones and
+        carries their run-time state over: the algorithm continues with what it has learned.
+        A next_run change is checked by building the next run's objects now.
+        """
+        algorithm = [name for name in changed if name not in NODE_LEVEL]
+        if any(params.PARAMETERS[name].change == 'next_run' for name in algorithm):
+            self.build(values)
+        live = [name for name in algorithm if params.PARAMETERS[name].change == 'live']
+        if not live:
+            return None
+        active = dict(self.active, **{name: values[name] for name in live})
+        return active, self.carried(self.build(active))
+
+    def _apply(self, values, prepared):
+        """Take an accepted set: the core prepared for it, the node-level live values."""
+        if prepared is not None:
+            self.active, self.core = prepared
+            self.get_logger().info('parameters changed: the algorithm continues with them')
+        for name in NODE_LEVEL:
+            self.active[name] = values[name]
         self.assembler.max_jump = max_jump(values)
-        self.get_logger().info('parameters changed: algorithm rebuilt and reset')
+        self.diag.period = values['diagnostics_period']
+
+    def carried(self, core):
+        """Return ``core`` continuing the current core objects' run-time state."""
+        return carry_state(core, self.core)
 
     def _on_timeline(self, event, topic, k, last):
         """Report a stamp the assembler refused or a timeline it took up (see its class)."""
@@ -676,7 +509,8 @@ class SampleNode(Node):
             diag.report(WARN, f'stamps jumped from {t_last:.9g} s to {t:.9g} s: following the '
                         'plant')
             return
-        self.core = self.build(self.params)
+        self.active = dict(self.params)
+        self.core = self.build(self.active)
         self.run_end_k = None
         self.last_k = k - 1
         self.last_sample_wall = time.monotonic()    # the watchdog guards the new run from now

@@ -7,14 +7,13 @@ smallest controller for testing the plant node and the harness.
 """
 
 from mr_adaptive_control.core.signals import ConstantVoltage
-from mr_adaptive_control.nodes.common import main_for, Param, SampleNode
+from mr_adaptive_control.nodes.common import main_for, SampleNode
 
 
 class ConstantVoltageNode(SampleNode):
     """Publish ``voltage`` on /damper/voltage for every plant sample."""
 
-    TABLE = (Param('voltage', 0.0, 'the constant voltage (V)', 0.0, 1000.0),
-             Param('v_max', 2.25, 'highest damper voltage (V)', 1e-6, 1000.0))
+    SCHEMA = 'constant_voltage'
     PUBLISHES_VOLTAGE = True
 
     def __init__(self, name='constant_voltage', **kwargs):

@@ -18,7 +18,7 @@ only to the sensor topics the identifier reads: ``/structure/state`` (stroke rat
 import math
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes import builders
+from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
 
 
@@ -30,10 +30,10 @@ def _fields():
 class DamperIdentifierNode(SampleNode):
     """ROS shell of ``AdaptiveIdentifier``; see the module docstring."""
 
+    SCHEMA = 'damper_identifier'
     SENSORS = (T.STRUCTURE_STATE, T.DAMPER_FORCE, T.APPLIED_VOLTAGE)
 
     def __init__(self, name='damper_identifier', **kwargs):
-        self.TABLE = builders.identifier_table()
         super().__init__(name, **kwargs)
         self.fields = _fields()
         self.pub = self.publisher_for(T.DAMPER_ESTIMATE)

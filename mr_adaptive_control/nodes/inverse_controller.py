@@ -16,7 +16,7 @@ import math
 import numpy as np
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes import builders
+from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
 
 _FC = T.FORCE_COMMAND.name
@@ -26,12 +26,12 @@ _ESTIMATE = T.DAMPER_ESTIMATE.name
 class InverseControllerNode(SampleNode):
     """ROS shell of ``InverseVoltageController``; see the module docstring."""
 
+    SCHEMA = 'inverse_controller'
     SENSORS = (T.STRUCTURE_STATE,)
     SECONDARY = (T.FORCE_COMMAND, T.DAMPER_ESTIMATE)
     PUBLISHES_VOLTAGE = True
 
     def __init__(self, name='inverse_controller', **kwargs):
-        self.TABLE = builders.inverse_table()
         super().__init__(name, **kwargs)
         from mr_adaptive_control.core.identifier import DamperEstimate
         self._estimate_cls = DamperEstimate
@@ -53,7 +53,7 @@ class InverseControllerNode(SampleNode):
         if not all(map(math.isfinite, values)):
             return f'non-finite value in {_ESTIMATE}'
         values = np.array(values, dtype=float)
-        estimate = self._estimate_cls.from_vector(values, self.params['identifier.sigma_2'])
+        estimate = self._estimate_cls.from_vector(values, self.active['identifier.sigma_2'])
         self.publish_voltage(k, self.core.update(fc, meas, estimate))
         return True
 

@@ -11,7 +11,8 @@ nodes and one parameter, not of code. Telemetry goes to ``/lqg_controller/state`
 """
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes import builders
+from mr_adaptive_control.core.jit import carry_state
+from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.common import main_for
 from mr_adaptive_control.nodes.reference_controller import ReferenceControllerNode
 
@@ -19,10 +20,10 @@ from mr_adaptive_control.nodes.reference_controller import ReferenceControllerNo
 class LQGControllerNode(ReferenceControllerNode):
     """ROS shell of ``LQGForceCommand`` (+ ``ClippedOptimalController``)."""
 
+    SCHEMA = 'lqg_controller'
     STATE_TOPIC = T.LQG_STATE
 
     def __init__(self, name='lqg_controller', **kwargs):
-        self.TABLE = builders.lqg_table()
         super().__init__(name, **kwargs)
 
     def build(self, values):
@@ -31,6 +32,11 @@ class LQGControllerNode(ReferenceControllerNode):
         if not hasattr(self, 'voltage_pub'):
             self.PUBLISHES_VOLTAGE = core[1] is not None
         return core
+
+    def carried(self, core):
+        """Return the rebuilt (command, clipped) continuing the current ones' state."""
+        return tuple(None if new is None else carry_state(new, old)
+                     for new, old in zip(core, self.core))
 
     def force_command(self, meas):
         """Run the LQG (and the clipped-optimal law) on the sample."""

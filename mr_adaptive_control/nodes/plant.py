@@ -48,17 +48,11 @@ from rclpy.time import Time
 from rclpy.time_source import TimeSource
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from mr_adaptive_control import builders, params
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes import builders, intra
-from mr_adaptive_control.nodes.common import check_time_mode, declare_table, Diagnostics
-from mr_adaptive_control.nodes.common import ERROR, main_for, OK, Param, ParameterGuard
-from mr_adaptive_control.nodes.common import shared_table, WARN
+from mr_adaptive_control.nodes import intra, parameters
+from mr_adaptive_control.nodes.common import Diagnostics, ERROR, main_for, OK, WARN
 
-#: Parameters of the node's ROS behaviour (the physical plant's are in ``builders``).
-NODE_TABLE = [
-    Param('clock_period', 0.01, 'lockstep: simulated seconds between /clock messages (0: '
-          'every sample)', 0.0, 3600.0),
-]
 
 
 class PlantNode(Node):
@@ -66,12 +60,12 @@ class PlantNode(Node):
 
     def __init__(self, name='plant', **kwargs):
         super().__init__(name, **kwargs)
-        table = shared_table() + builders.plant_table() + NODE_TABLE
-        self.params = declare_table(self, table)
-        check_time_mode(self.params)
+        names = params.NODES['plant']
+        self.params = parameters.declare(self, names)
         self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
-        self.plant = self._build(self.params)
-        self.guard = ParameterGuard(self, table, self.params, self._build, self._changed)
+        self.plant = builders.build_plant(self.params, self.sample_clock.dt)
+        self.parameters = parameters.LiveParameters(self, names, self.params,
+                                                    apply=self._apply_live)
         self.lockstep = bool(self.params['lockstep'])
         self.timeout_periods = int(self.params['timeout_periods'])
         duration = self.params['duration']
@@ -145,11 +139,8 @@ class PlantNode(Node):
         self.diag.report(OK, 'waiting to start')
 
     # parameters ---------------------------------------------------------------------------
-    def _build(self, values):
-        return builders.build_plant(values, T.SampleClock.from_rate(values['rate_hz']).dt)
-
-    def _changed(self, values):
-        self.get_logger().info('plant parameters changed: they take effect on restart')
+    def _apply_live(self, values, prepared):
+        self.diag.period = values['diagnostics_period']
 
     # start / stop --------------------------------------------------------------------------
     def _try_autostart(self):

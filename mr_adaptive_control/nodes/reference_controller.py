@@ -12,29 +12,24 @@ reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``.
 import math
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes import builders
+from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
 
 
 class ReferenceControllerNode(SampleNode):
     """ROS shell of ``AdaptiveReferenceController``; see the module docstring."""
 
+    SCHEMA = 'reference_controller'
     STATE_TOPIC = T.REFERENCE_STATE
     SENSORS = (T.STRUCTURE_STATE, T.GROUND_ACCELERATION, T.DAMPER_FORCE)
 
     def __init__(self, name='reference_controller', **kwargs):
-        if not self.TABLE:
-            self.TABLE = self.table()
         super().__init__(name, **kwargs)
         self.fc_pub = self.publisher_for(T.FORCE_COMMAND)
         self.state_pub = self.publisher_for(self.STATE_TOPIC)
         self._fc_encoder = T.Vector3StampedEncoder('damper')
         self._state_names = None
         self._state_encoder = None
-
-    def table(self):
-        """Parameter rows of this node."""
-        return builders.reference_table()
 
     def build(self, values):
         """Return the AdaptiveReferenceController of the parameters."""

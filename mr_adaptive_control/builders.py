@@ -1,0 +1,131 @@
+"""
+Parameter values -> core objects, in one place, for every node and the offline runner.
+
+Design note. Nodes never construct core objects themselves: they call the matching
+``build_*`` with the flat {name: value} dict of their parameters (the rows of
+:mod:`mr_adaptive_control.params`), and the offline runner builds its objects from the same
+values, so an offline run and a graph run of one scenario build the very same core objects.
+A core refusal (ConfigError) is renamed to the ROS parameter (:func:`params.ros_error`).
+"""
+
+from contextlib import contextmanager
+
+import numpy as np
+
+from mr_adaptive_control import params
+from mr_adaptive_control.core import ground_motion as gm
+from mr_adaptive_control.core.dampers import make_damper
+from mr_adaptive_control.core.identifier import AdaptiveIdentifier
+from mr_adaptive_control.core.inverse import InverseVoltageController
+from mr_adaptive_control.core.plant import Plant, SensorNoise, VoltageLink
+from mr_adaptive_control.core.reference import AdaptiveReferenceController
+from mr_adaptive_control.core.signals import Measurement
+from mr_adaptive_control.core.structure import ShearBuilding
+from mr_adaptive_control.core.validation import ConfigError
+
+
+@contextmanager
+def named(prefix):
+    """Re-raise a core ConfigError naming the ROS parameter ``prefix.<keyword>``."""
+    try:
+        yield
+    except ConfigError as exc:
+        raise ConfigError(params.ros_error(prefix, exc)) from None
+
+
+def nominal_structure(values):
+    """Return the nominal ShearBuilding of the parameters."""
+    return ShearBuilding(values['structure.masses'], values['structure.damping'],
+                         values['structure.stiffness'], values['structure.damper_floor'])
+
+
+def ground_motion(values):
+    """
+    Return the plant's GroundMotion (None for 'none').
+
+    A bag (directory or .mcap) gives its recorded ``/ground/acceleration``: the motion as that
+    run played it, so ``excitation.time_scale`` and ``excitation.delay`` are not applied again
+    (``excitation.scale`` is).
+    """
+    name = values['excitation']
+    if name in ('none', ''):
+        return None
+    # here, not at the top: the bag package loads rosbags, which only a bag path needs
+    from mr_adaptive_control.bag.excitation import is_bag_path, record_from_bag
+    if is_bag_path(name):
+        return record_from_bag(name).scaled(values['excitation.scale'], 1.0)
+    record = gm.load(name)
+    record = record.scaled(values['excitation.scale'], values['excitation.time_scale'])
+    if values['excitation.delay'] > 0.0:
+        record = record.delayed(values['excitation.delay'])
+    return record
+
+
+def build_plant(values, dt):
+    """Return the core Plant of the plant node's parameters."""
+    structure = nominal_structure(values).scaled(values['mismatch.mass'],
+                                                 values['mismatch.damping'],
+                                                 values['mismatch.stiffness'])
+    damper = make_damper(values['damper.model'], v_max=values['v_max'])
+    noise = SensorNoise({c: values[f'noise.{c}'] for c in SensorNoise.CHANNELS},
+                        seed=values['noise.seed'])
+    substeps = values['substeps'] or None
+    link = VoltageLink(values['fault.voltage_delay'], values['fault.voltage_drop'],
+                       values['fault.seed'])
+    plant = Plant(structure, damper, ground_motion(values), dt, substeps=substeps, noise=noise,
+                  fail_safe_voltage=values['fail_safe_voltage'],
+                  control_start=values['control_start'], link=link)
+    plant.step(0.0)             # loads the compiled integrator now, not at the first sample
+    plant.reset()
+    return plant
+
+
+# -- controllers -----------------------------------------------------------------------------
+def build_lqg(values, dt):
+    """Return (LQGForceCommand, ClippedOptimalController or None)."""
+    # here, not at the top: core.lqg loads scipy, which only the LQG node needs at start-up
+    from mr_adaptive_control.core.lqg import ClippedOptimalController, LQGForceCommand
+    with named('lqg'):
+        command = LQGForceCommand(nominal_structure(values), dt,
+                                  **params.prefixed(values, 'lqg'))
+    clipped = None
+    if values['voltage_law'] == 'clipped_optimal':
+        clipped = ClippedOptimalController(command, values['v_max'])
+    return command, clipped
+
+
+def warmed_up(core_object, floors=3):
+    """
+    Return ``core_object`` after one update on a quiet sample and a reset.
+
+    The first call of a compiled (numba) kernel loads it from the cache, which takes longer
+    than a sample period; doing it here, at start-up, keeps it out of the first samples. The
+    reset returns the object to exactly its initial state.
+    """
+    quiet = Measurement(t=0.0, x=np.zeros(floors), xd=np.zeros(floors),
+                        abs_acc=np.zeros(floors), ground_acc=0.0, force=0.0, stroke=0.0,
+                        stroke_rate=0.0, voltage=0.0)
+    core_object.update(quiet)
+    core_object.reset()
+    return core_object
+
+
+def build_identifier(values, dt):
+    """Return the core AdaptiveIdentifier."""
+    with named('identifier'):
+        return warmed_up(AdaptiveIdentifier(dt, **params.prefixed(values, 'identifier')))
+
+
+def build_reference(values, dt):
+    """Return the core AdaptiveReferenceController."""
+    with named('reference'):
+        return warmed_up(AdaptiveReferenceController(dt, **params.prefixed(values,
+                                                                              'reference')))
+
+
+def build_inverse(values):
+    """Return the core InverseVoltageController."""
+    with named('inverse'):
+        return InverseVoltageController(values['v_max'],
+                                        fail_safe_voltage=values['fail_safe_voltage'],
+                                        **params.prefixed(values, 'inverse'))
