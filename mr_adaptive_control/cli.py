@@ -3,7 +3,7 @@
 
 Subcommands: ``simulate`` (one scenario offline, or through the node graph with ``--graph``),
 ``frf`` (frequency responses), ``demo`` (the El Centro comparison table), ``bench``
-(simulated seconds per wall second and per-update costs). Errors print one line on stderr
+(simulated seconds per wall second and per-update costs), ``params`` (the parameter schema). Errors print one line on stderr
 and exit with code 2.
 """
 
@@ -11,10 +11,12 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 
 import numpy as np
 
+from mr_adaptive_control import params
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
 from mr_adaptive_control.scenario import noise_levels, run_scenario
@@ -302,6 +304,37 @@ def cmd_bench(args):
     return bench.main(args)
 
 
+#: The files holding generated parameter tables, and the rows of each.
+PARAMETER_TABLES = {'README.md': 'README_TABLE', os.path.join('doc', 'parameters.md'):
+                    'ALGORITHM_TABLE'}
+_TABLE_BLOCK = re.compile(r'(<!-- parameter table: generated from mr_adaptive_control/'
+                          r'params.py, do not edit -->\n).*?(<!-- end of parameter table -->)',
+                          re.S)
+
+
+def cmd_params(args):
+    """Print the parameter table of a node (or of all), or rewrite the documented tables."""
+    if args.write:
+        for path, table in PARAMETER_TABLES.items():
+            with open(path) as handle:
+                text = handle.read()
+            generated = params.markdown_table(getattr(params, table))
+            new, count = _TABLE_BLOCK.subn(lambda m: f'{m.group(1)}{generated}\n{m.group(2)}',
+                                           text)
+            if count != 1:
+                raise ConfigError(f'{path}: wanted one generated parameter table block, '
+                                  f'found {count}')
+            with open(path, 'w') as handle:
+                handle.write(new)
+            print(f'{path}: parameter table written')
+        return 0
+    if args.node is not None and args.node not in params.NODES:
+        raise ConfigError(f'node must be one of {", ".join(params.NODES)}, got {args.node!r}')
+    names = params.NODES[args.node] if args.node else list(params.PARAMETERS)
+    print(params.markdown_table(names))
+    return 0
+
+
 def _add_scenario_options(parser):
     parser.add_argument('--damper', default='seed', choices=('seed', 'bouc-wen', 'spencer'),
                         help='damper model of the simulated plant')
@@ -384,6 +417,13 @@ def build_parser():
                        help='only the start-up rows: seconds from exec until an executable is'
                        ' in the graph, N starts per discovery setting')
     bench.set_defaults(func=cmd_bench)
+    table = sub.add_parser('params', help="the parameter schema: a node's parameters with "
+                           'unit, range and when a change takes effect')
+    table.add_argument('node', nargs='?', help=f'one of {", ".join(params.NODES)} (default: '
+                       'every parameter)')
+    table.add_argument('--write', action='store_true', help='rewrite the generated tables of '
+                       'README.md and doc/parameters.md in the current directory')
+    table.set_defaults(func=cmd_params)
     from mr_adaptive_control.bag import commands as bag_commands
     bag_commands.register(sub)
     return parser
