@@ -307,8 +307,8 @@ def test_identify_a_foreign_damper_with_its_parameters(capsys, foreign_bag):
 
 @pytest.mark.parametrize('item, message', [
     ('identifier.sigma_22:=1', "unknown identifier parameter 'identifier.sigma_22'"),
-    ('identifier.sigma_2:=-1', 'given with -p: sigma_2 must be >= 0'),
-    ('identifier.sigma_2:=abc', 'identifier.sigma_2 must be a float'),
+    ('identifier.sigma_2:=-1', 'given with -p: identifier.sigma_2 must be in [0.0, '),
+    ('identifier.sigma_2:=abc', 'identifier.sigma_2 must be a number'),
     ('identifier.sigma_2=1', 'expected NAME:=VALUE'),
 ])
 def test_identify_refuses_a_bad_parameter(capsys, foreign_bag, item, message):
