@@ -361,7 +361,7 @@ def _interrupt(signum, frame):
 def hop_main(index, name_in, name_out):
     """Run one relay of the pipeline floor as a process until SIGINT/SIGTERM."""
     import rclpy
-    from mr_adaptive_control.nodes.common import make_executor, real_time_priority
+    from mr_adaptive_control.nodes.runner import make_executor, real_time_priority
     signal.signal(signal.SIGTERM, _interrupt)
     real_time_priority()
     rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)

@@ -55,7 +55,7 @@ from rclpy.serialization import deserialize_message
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.runner import RunResult
 from mr_adaptive_control.nodes import intra
-from mr_adaptive_control.nodes.common import make_executor
+from mr_adaptive_control.nodes.runner import make_executor
 
 PACKAGE = 'mr_adaptive_control'
 

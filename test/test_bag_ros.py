@@ -338,7 +338,7 @@ def test_recorder_in_process_and_record_function(tmp_path):
     """The recorder node in a caller's executor (the harness way), and ``record``."""
     import rclpy
     from rclpy.parameter import Parameter
-    from mr_adaptive_control.nodes.common import make_executor
+    from mr_adaptive_control.nodes.runner import make_executor
     from mr_adaptive_control.nodes.recorder import record, RecorderNode
     names = ['/damper/voltage', '/damper/force']
     pubs = _Publishers(names)

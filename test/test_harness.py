@@ -7,7 +7,7 @@ from mr_adaptive_control.core import runner
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.harness import Graph, live_threads
 from mr_adaptive_control import builders
-from mr_adaptive_control.nodes.common import ERROR, OK
+from mr_adaptive_control.nodes.diagnostics import ERROR, OK
 
 FIELDS = ('x', 'xd', 'abs_acc', 'ground_acc', 'force', 'voltage', 'stroke', 'stroke_rate')
 SCENARIO = {'duration': 0.5, 'excitation.time_scale': 5.0, 'control_start': 0.1}

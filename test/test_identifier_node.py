@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from test_identifier import stroke_record
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes.common import WARN
+from mr_adaptive_control.nodes.diagnostics import WARN
 
 N_FLOORS = 3
 DT_NS = 1_000_000

@@ -12,7 +12,7 @@ from sensor_msgs.msg import JointState
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.harness import Graph, STRATEGIES
 from mr_adaptive_control.nodes import intra
-from mr_adaptive_control.nodes.common import make_executor
+from mr_adaptive_control.nodes.runner import make_executor
 
 pytestmark = pytest.mark.ros
 

@@ -34,7 +34,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes.common import NEW_TIMELINE_SAMPLES, SampleAssembler
+from mr_adaptive_control.nodes.assembler import NEW_TIMELINE_SAMPLES, SampleAssembler
 
 N_FLOORS = 3
 V_MAX = 2.25

@@ -6,7 +6,9 @@ import pytest
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes.common import clip_voltage, ERROR, SampleAssembler
+from mr_adaptive_control.nodes.assembler import SampleAssembler
+from mr_adaptive_control.nodes.diagnostics import ERROR
+from mr_adaptive_control.nodes.sample_node import clip_voltage
 
 
 class _Msg:
@@ -127,7 +129,7 @@ def test_a_bad_set_is_refused_with_the_rule_and_a_nan_sample_fails_safe(voltage_
 def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate(voltage_node):
     import time
     import rclpy
-    from mr_adaptive_control.nodes.common import Diagnostics, DIAGNOSTICS_MIN_GAP_S, OK, WARN
+    from mr_adaptive_control.nodes.diagnostics import Diagnostics, DIAGNOSTICS_MIN_GAP_S, OK, WARN
     node = rclpy.create_node('diag_rate', context=voltage_node.context)
     try:
         diag = Diagnostics(node, 10.0)
@@ -153,7 +155,7 @@ def test_diagnostics_publish_a_rise_at_once_and_a_flicker_at_a_bounded_rate(volt
 def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a_sample(
         voltage_node):
     import time
-    from mr_adaptive_control.nodes.common import make_executor
+    from mr_adaptive_control.nodes.runner import make_executor
     rate, timeout = 50.0, 3          # 20 ms periods: room for a loaded machine's stalls
     node = voltage_node(rate_hz=rate, timeout_periods=timeout, voltage=1.0)
     executor = make_executor(voltage_node.context)
@@ -318,7 +320,7 @@ def _run_message(k, running):
 @pytest.mark.ros
 def test_a_node_rejects_a_future_sample_resets_on_a_new_run_and_idles_after_the_end(
         voltage_node):
-    from mr_adaptive_control.nodes.common import OK, WARN
+    from mr_adaptive_control.nodes.diagnostics import OK, WARN
     node = voltage_node(voltage=1.0)
     sent = []
     node.publish_voltage = lambda k, v: sent.append((k, v))

@@ -14,7 +14,9 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
-from mr_adaptive_control.nodes.common import make_executor, OK, WARN
+from mr_adaptive_control.nodes.diagnostics import OK, WARN
+
+from mr_adaptive_control.nodes.runner import make_executor
 from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
 from mr_adaptive_control.nodes.plant import PlantNode
 

@@ -7,7 +7,8 @@ smallest controller for testing the plant node and the harness.
 """
 
 from mr_adaptive_control.core.signals import ConstantVoltage
-from mr_adaptive_control.nodes.common import main_for, SampleNode
+from mr_adaptive_control.nodes.runner import main_for
+from mr_adaptive_control.nodes.sample_node import SampleNode
 
 
 class ConstantVoltageNode(SampleNode):

@@ -20,7 +20,7 @@ import sys
 import rclpy
 from rclpy.node import Node
 
-from mr_adaptive_control.nodes.common import check_params_files, run_nodes
+from mr_adaptive_control.nodes.runner import check_params_files, run_nodes
 
 DEFAULT_NODES = ['plant', 'damper_identifier', 'reference_controller', 'inverse_controller']
 

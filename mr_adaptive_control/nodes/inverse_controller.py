@@ -17,7 +17,8 @@ import numpy as np
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
-from mr_adaptive_control.nodes.common import main_for, SampleNode
+from mr_adaptive_control.nodes.runner import main_for
+from mr_adaptive_control.nodes.sample_node import SampleNode
 
 _FC = T.FORCE_COMMAND.name
 _ESTIMATE = T.DAMPER_ESTIMATE.name

@@ -13,7 +13,7 @@ nodes and one parameter, not of code. Telemetry goes to ``/lqg_controller/state`
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.jit import carry_state
 from mr_adaptive_control import builders
-from mr_adaptive_control.nodes.common import main_for
+from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.reference_controller import ReferenceControllerNode
 
 

@@ -51,7 +51,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mr_adaptive_control import builders, params
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import intra, parameters
-from mr_adaptive_control.nodes.common import Diagnostics, ERROR, main_for, OK, WARN
+from mr_adaptive_control.nodes.diagnostics import Diagnostics, ERROR, OK, WARN
+from mr_adaptive_control.nodes.runner import main_for
 
 
 

@@ -328,7 +328,7 @@ def record(out, topics=None, duration=None, custom_data=None, args=None, compres
     This is ``mrac record``: it runs its own rclpy context. Raises RecorderError.
     """
     from rclpy.parameter import Parameter
-    from mr_adaptive_control.nodes.common import make_executor
+    from mr_adaptive_control.nodes.runner import make_executor
     context = rclpy.Context()
     rclpy.init(args=args, context=context,
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -373,7 +373,7 @@ def _drain(executor, drain_time=0.3):
 
 def main(args=None):
     """Run the recorder as a process; exit 0 on SIGINT/SIGTERM, 2 on a bad configuration."""
-    from mr_adaptive_control.nodes.common import make_executor
+    from mr_adaptive_control.nodes.runner import make_executor
     args = sys.argv if args is None else args
     previous = process.install()
     node = None

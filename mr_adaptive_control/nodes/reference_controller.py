@@ -13,7 +13,8 @@ import math
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
-from mr_adaptive_control.nodes.common import main_for, SampleNode
+from mr_adaptive_control.nodes.runner import main_for
+from mr_adaptive_control.nodes.sample_node import SampleNode
 
 
 class ReferenceControllerNode(SampleNode):

@@ -77,7 +77,7 @@ class _Pacer:
 
     def __init__(self, node, topic, timeout, warn):
         from mr_adaptive_control import topics as contract
-        from mr_adaptive_control.nodes.common import make_executor
+        from mr_adaptive_control.nodes.runner import make_executor
         known = {t.name: t for t in contract.CONTRACT}.get(topic)
         if known is None:
             raise ReplayError(f'pace_topic {topic} is not a topic of the contract')

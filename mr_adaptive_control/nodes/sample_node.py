@@ -1,0 +1,385 @@
+"""
+The base of the sample-driven controller nodes: parameters, sample, compute, fail-safe.
+
+Design note. Each node is a thin shell over ``core``: it declares the rows the parameter schema
+lists for it (``mr_adaptive_control.params``, ``nodes/parameters.py``), builds its core objects
+from them in one place (``mr_adaptive_control.builders``), assembles the plant's sensor topics
+of one stamp into a core ``Measurement`` (``nodes/assembler.py``), calls the core object
+exactly as the offline runner does, and publishes the result stamped with the sample's own t_k.
+
+- Fail-safe: a voltage-publishing node publishes ``fail_safe_voltage`` for a sample whose
+  inputs are malformed, non-finite or older than ``timeout_periods`` samples, and, in real
+  time, on a steady-clock watchdog when no sample at all has come for ``timeout_periods``
+  periods; the reason goes to ``/diagnostics`` as ERROR and the node recovers on the next good
+  sample. The published voltage is always clipped into [0, v_max] (NaN -> fail-safe). While
+  samples come the watchdog looks every ``timeout_periods`` periods, so it speaks 1 to 2
+  timeouts after the last sample; once it has spoken, every period until a sample comes (a
+  check every period costs the node wake-ups at the sample rate; the plant applies its own
+  fail-safe after exactly ``timeout_periods`` periods without a voltage).
+- Runs: a plant stamp back at the start is a new run (core objects rebuilt from the current
+  parameters); after the plant's ``/plant/running`` says the run has ended the node is idle
+  (no watchdog fail-safe) until the next run's first sample.
+- Parameters: a live change rebuilds the core objects and carries their run-time state over
+  (``core.jit.carry_state``), so the algorithm continues with what it has learned; a
+  next_run change waits for the next run; the rest is read-only.
+- Cost per sample: subscriptions take raw CDR and publishers send CDR packed in Python
+  (``topics`` encoders/decoders; the wire format is unchanged), each node subscribes only to
+  the sensor topics its algorithm reads (or, with ``sensor_bundle``, to the one
+  ``/structure/measurement`` that carries them all, whose values go into the same assembler
+  under the same topic names), and counters reach ``/diagnostics`` only when it is published.
+"""
+
+import math
+import time
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from mr_adaptive_control import params
+from mr_adaptive_control import topics as T
+from mr_adaptive_control.core.jit import carry_state
+from mr_adaptive_control.nodes import intra, parameters
+from mr_adaptive_control.nodes.assembler import SampleAssembler
+from mr_adaptive_control.nodes.diagnostics import Diagnostics, ERROR, OK, WARN
+
+
+def clip_voltage(value, v_max, fail_safe):
+    """Return ``value`` inside [0, v_max]; a non-finite value gives ``fail_safe``."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return fail_safe
+    if not math.isfinite(value):
+        return fail_safe
+    return min(max(value, 0.0), v_max)
+
+
+# -- base class of the controller nodes ------------------------------------------------------
+#: Live parameters the node itself takes (the core objects do not read them).
+NODE_LEVEL = frozenset({'diagnostics_period', 'max_stamp_jump'})
+
+
+def max_jump(values):
+    """Return the assembler's ``max_jump`` (samples) of a node's parameter values."""
+    return max(int(values['timeout_periods']),
+               round(values['max_stamp_jump'] * values['rate_hz']))
+
+
+class SampleNode(Node):
+    """
+    Base of the sample-driven controller nodes.
+
+    Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`), ``SENSORS`` (the plant's sensor topics
+    their algorithm reads; default all five), ``SECONDARY`` (contract topics besides the
+    plant's sensors), implement ``build(values)`` (returns the core objects, raising
+    ConfigError) and ``compute(k, meas, parts, held)``; set ``PUBLISHES_VOLTAGE`` to get the
+    voltage fail-safe and watchdog.
+
+    Runs: a new run (see :class:`SampleAssembler`) rebuilds the core objects from the current
+    parameters; when the plant announces the end of its run on ``/plant/running``, the node
+    goes idle once it has the run's last sample (or its inputs stop): no watchdog fail-safe,
+    OK 'idle' on /diagnostics, until the next run's first sample.
+
+    ``parts`` maps topic names to values (:func:`topics.message_value`): a JointState is
+    (position, velocity) tuples, a WrenchStamped/AccelStamped its scalar. Subscriptions take
+    raw CDR and decode it with :func:`topics.raw_decoder`; publishers send CDR packed by the
+    encoders of :mod:`mr_adaptive_control.topics` (:meth:`publish_raw`).
+    """
+
+    SCHEMA = None
+    SENSORS = T.MEASUREMENT_TOPICS
+    SECONDARY = ()
+    PUBLISHES_VOLTAGE = False
+    WANTS_MEASUREMENT = True
+
+    def __init__(self, name, **kwargs):
+        self._destroyed = False
+        super().__init__(name, **kwargs)
+        names = params.NODES[self.SCHEMA]
+        self.params = parameters.declare(self, names)
+        # what the core objects are built from: next_run rows wait here for the next run
+        self.active = dict(self.params)
+        self.core = self.build(self.params)
+        self.parameters = parameters.LiveParameters(self, names, self.params, self._prepare,
+                                                    self._apply)
+        self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
+        self.lockstep = bool(self.params['lockstep'])
+        self.timeout_periods = int(self.params['timeout_periods'])
+        self.fail_safe = float(self.params['fail_safe_voltage'])
+        self.diag = Diagnostics(self, self.params['diagnostics_period'], self.counters)
+        sensors = list(self.SENSORS) if self.WANTS_MEASUREMENT else []
+        if sensors and T.STRUCTURE_STATE not in sensors:
+            sensors.insert(0, T.STRUCTURE_STATE)
+        required = [t.name for t in sensors]
+        secondary = [t.name for t in self.SECONDARY]
+        if not required:
+            required, secondary = secondary, []
+        self.assembler = SampleAssembler(self.sample_clock, required, secondary,
+                                         self._on_sample, hold=not self.lockstep,
+                                         convert=T.message_value,
+                                         max_jump=max_jump(self.params),
+                                         on_timeline=self._on_timeline)
+        self.run_end_k = None
+        self._implausible_reported = -math.inf
+        self.samples = 0
+        self.fail_safe_samples = 0
+        self.errors = 0
+        self.last_sample_wall = None
+        self.last_k = -1
+        self.sample_warning = None
+        self._subs = []
+        if sensors and self.params['sensor_bundle']:
+            self._subscribe_bundle([t.name for t in sensors])
+            sensors = []
+        for topic in sensors + list(self.SECONDARY):
+            self._subscribe(topic)
+        self._run_sub = self.create_subscription(
+            T.message_class(T.PLANT_RUNNING), T.node_name_of(T.PLANT_RUNNING), self._on_run,
+            T.PLANT_RUNNING.qos)
+        self.voltage_pub = None
+        self._watch_stale = False
+        self._voltage_encoder = T.JointStateEncoder([T.VOLTAGE_NAME])
+        if self.PUBLISHES_VOLTAGE:
+            self.voltage_pub = self.publisher_for(T.VOLTAGE)
+            if not self.lockstep:
+                self._watchdog = intra.timer(self, self._watch_period(False), self._watch,
+                                             Clock(clock_type=ClockType.STEADY_TIME))
+        self.diag.report(OK, 'waiting for samples')
+
+    # subclasses -------------------------------------------------------------------------
+    def build(self, values):
+        """Return the core objects for ``values`` (raise ConfigError on a bad configuration)."""
+        raise NotImplementedError
+
+    def compute(self, k, meas, parts, held):
+        """
+        Process sample k (publishing outputs stamped t_k); return True if it was valid.
+
+        False, or a phrase saying what is wrong with the inputs, makes it invalid.
+        A valid sample the core refused in part sets ``sample_warning`` (reported as WARN).
+        """
+        raise NotImplementedError
+
+    # machinery ---------------------------------------------------------------------------
+    def _prepare(self, values, changed):
+        """
+        Return (values, core objects) for a live change, None if the core is not concerned.
+
+        A live change rebuilds the core objects from the active values and the new ones and
+        carries their run-time state over: the algorithm continues with what it has learned.
+        A next_run change is checked by building the next run's objects now.
+        """
+        algorithm = [name for name in changed if name not in NODE_LEVEL]
+        if any(params.PARAMETERS[name].change == 'next_run' for name in algorithm):
+            self.build(values)
+        live = [name for name in algorithm if params.PARAMETERS[name].change == 'live']
+        if not live:
+            return None
+        active = dict(self.active, **{name: values[name] for name in live})
+        return active, self.carried(self.build(active))
+
+    def _apply(self, values, prepared):
+        """Take an accepted set: the core prepared for it, the node-level live values."""
+        if prepared is not None:
+            self.active, self.core = prepared
+            self.get_logger().info('parameters changed: the algorithm continues with them')
+        for name in NODE_LEVEL:
+            self.active[name] = values[name]
+        self.assembler.max_jump = max_jump(values)
+        self.diag.period = values['diagnostics_period']
+
+    def carried(self, core):
+        """Return ``core`` continuing the current core objects' run-time state."""
+        return carry_state(core, self.core)
+
+    def _on_timeline(self, event, topic, k, last):
+        """Report a stamp the assembler refused or a timeline it took up (see its class)."""
+        t, t_last = self.sample_clock.t(k), self.sample_clock.t(last)
+        diag = self.diag
+        if event == 'implausible':
+            # at most one report a second (each is counted): a stream of them, even during a
+            # fail-safe, costs no /diagnostics message per sample
+            now = time.monotonic()
+            if now - self._implausible_reported >= 1.0:
+                self._implausible_reported = now
+                diag.report(WARN, f'implausible stamp {t:.9g} s on {topic} (last sample '
+                            f'{t_last:.9g} s): rejected')
+            return
+        if event == 'resync':
+            diag.report(WARN, f'stamps jumped from {t_last:.9g} s to {t:.9g} s: following the '
+                        'plant')
+            return
+        self.active = dict(self.params)
+        self.core = self.build(self.active)
+        self.run_end_k = None
+        self.last_k = k - 1
+        self.last_sample_wall = time.monotonic()    # the watchdog guards the new run from now
+        if self._watch_stale:
+            self._set_watch(False)
+        since = f' (last sample was {t_last:.9g} s)' if last >= 0 else ''
+        diag.report(OK, f'new run from {t:.9g} s{since}: algorithm reset')
+        diag.publish()
+
+    def _on_run(self, msg):
+        """Take the plant's /plant/running: at the end of a run, go idle after its last sample."""
+        if self._destroyed or len(msg.position) != 1 or msg.position[0] != 0.0:
+            return
+        k = self.sample_clock.index(msg.header.stamp)
+        if k is None:
+            return
+        self.run_end_k = k
+        if self.last_k >= k or self.last_sample_wall is None:
+            self._end_run()
+
+    def _end_run(self):
+        """Go idle until the next run's first sample (no fail-safe: there is no plant run)."""
+        k, self.run_end_k = self.run_end_k, None
+        self.assembler.end_run()
+        self.last_sample_wall = None
+        if self._watch_stale:
+            self._set_watch(False)
+        self.diag.report(OK, f'idle: run ended at {self.sample_clock.t(k):.9g} s')
+        self.diag.publish()
+
+    def _subscribe(self, topic):
+        name = topic.name
+        put = self.assembler.put
+        self._subscribe_raw(topic, lambda ns, value: put(name, ns, value))
+
+    def _subscribe_bundle(self, names):
+        """Take the sensor topics ``names`` of each sample from one /structure/measurement."""
+        put = self.assembler.put
+
+        def take(ns, value):
+            values = T.bundle_values(value[0])
+            for name in names:
+                put(name, ns, values[name])
+        self._subscribe_raw(T.STRUCTURE_MEASUREMENT, take)
+
+    def _subscribe_raw(self, topic, take):
+        """Subscribe to ``topic`` as raw CDR; ``take(stamp ns, value)`` gets what decodes."""
+        decode = T.raw_decoder(topic)
+
+        def callback(data):
+            if self._destroyed:
+                return
+            try:
+                ns, value = decode(data)
+            except ValueError:
+                self.assembler.off_grid += 1
+                return
+            take(ns, value)
+
+        self._subs.append(intra.subscribe(self, T.message_class(topic), T.node_name_of(topic),
+                                          callback, self.qos(topic)))
+
+    def qos(self, topic):
+        """Return the QoS of ``topic`` under this node's ``sample_reliability``."""
+        return T.sample_qos(topic, self.params['sample_reliability'])
+
+    def publisher_for(self, topic):
+        """Create a publisher of a contract topic under the node's namespace."""
+        return intra.publisher(self, T.message_class(topic), T.node_name_of(topic),
+                               self.qos(topic))
+
+    def _watch_period(self, stale):
+        """Watchdog period (s): every period once stale, else every ``timeout_periods``."""
+        return self.sample_clock.dt * (1 if stale else self.timeout_periods)
+
+    def _set_watch(self, stale):
+        self._watch_stale = stale
+        self._watchdog.timer_period_ns = round(self._watch_period(stale) * 1e9)
+
+    def _on_sample(self, k, parts, held):
+        if self._watch_stale:
+            self._set_watch(False)
+        self.samples += 1
+        self.last_k = k
+        self.last_sample_wall = time.monotonic()
+        meas = None
+        reason = None
+        if held:
+            stale = [topic for topic in held
+                     if self.assembler.input_age(topic, k) > self.timeout_periods]
+            if stale:
+                reason = f'stale input {", ".join(sorted(stale))} at sample {k}: fail-safe'
+        if self.WANTS_MEASUREMENT and reason is None:
+            meas = T.measurement_from_values(self.sample_clock.t(k), parts)
+            if meas is None:
+                problem = T.measurement_problem(parts, self.params['sensor_bundle'])
+                reason = f'{problem} at sample {k}: fail-safe'
+        self.sample_warning = None
+        try:
+            valid = self.compute(k, meas, parts, held) if reason is None else False
+        except Exception as exc:  # noqa: B902 - a core failure must fail passive, not crash
+            self.errors += 1
+            valid = False
+            reason = f'{type(exc).__name__} in {self.get_name()} at sample {k}: {exc}'
+        if isinstance(valid, str):
+            reason = f'{valid} at sample {k}: fail-safe'
+            valid = False
+        diag = self.diag
+        if valid:
+            if self.sample_warning is not None:
+                diag.report(WARN, self.sample_warning)
+            elif held:
+                diag.report(WARN, f'late input held ({", ".join(sorted(held))})')
+            elif diag.level != OK or diag.reason != 'running':
+                diag.report(OK, 'running')
+        else:
+            self.fail_safe_samples += 1
+            if reason is None:
+                reason = f'non-finite input or output at sample {k}: fail-safe'
+            self.on_invalid(k, parts)
+            diag.report(ERROR, reason)
+        if self.run_end_k is not None and k >= self.run_end_k:
+            self._end_run()
+
+    def on_invalid(self, k, parts):
+        """Publish the fail-safe outputs of sample k (voltage nodes: the fail-safe voltage)."""
+        if self.voltage_pub is not None:
+            self.publish_voltage(k, self.fail_safe)
+
+    def publish_voltage(self, k, voltage):
+        """Publish ``voltage`` (clipped into [0, v_max]) stamped t_k; return what was sent."""
+        value = clip_voltage(voltage, self.v_max, self.fail_safe)
+        self.voltage_pub.publish(self._voltage_encoder.encode(self.sample_clock.ns(k),
+                                                              (value,)))
+        return value
+
+    @property
+    def v_max(self):
+        """Highest voltage this node may publish (V)."""
+        return float(self.params.get('v_max', 2.25))
+
+    def destroy_node(self):
+        """Stop handling samples (queued callbacks are ignored), then destroy the node."""
+        self._destroyed = True
+        intra.release(self)
+        return super().destroy_node()
+
+    def _watch(self):
+        if self._destroyed or self.last_sample_wall is None:
+            return
+        silent = time.monotonic() - self.last_sample_wall
+        periods = int(silent / self.sample_clock.dt)
+        if periods >= self.timeout_periods:
+            if self.run_end_k is not None:       # the run has ended: its last samples are lost
+                self._end_run()
+                return
+            if not self._watch_stale:
+                self._set_watch(True)
+            k = self.last_k + periods
+            self.publish_voltage(k, self.fail_safe)
+            self.fail_safe_samples += 1
+            self.diag.values['silent_periods'] = periods
+            self.diag.report(ERROR, f'no sample for >= {self.timeout_periods} periods: '
+                             f'fail-safe {self.fail_safe} V')
+
+    def counters(self):
+        """Counters reported on /diagnostics."""
+        a = self.assembler
+        return {'samples': self.samples, 'fail_safe_samples': self.fail_safe_samples,
+                'held': a.held, 'dropped': a.dropped, 'late': sum(a.late.values()),
+                'off_grid': a.off_grid, 'implausible': a.implausible, 'resyncs': a.resyncs,
+                'new_runs': a.new_runs, 'errors': self.errors}
