@@ -55,7 +55,7 @@ from rclpy.serialization import deserialize_message
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.runner import RunResult
 from mr_adaptive_control.nodes import intra
-from mr_adaptive_control.nodes.common import make_executor
+from mr_adaptive_control.nodes.runner import make_executor
 
 PACKAGE = 'mr_adaptive_control'
 
@@ -473,7 +473,7 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     TimeoutError.
     """
     from mr_adaptive_control import scenario, strategies
-    from mr_adaptive_control.nodes import builders
+    from mr_adaptive_control import builders
     values = strategies.scenario_values(strategy, **overrides)
     clock = T.SampleClock.from_rate(values['rate_hz'])
     if duration is None:

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 
 from mr_adaptive_control.benchmarks import children, host
 from mr_adaptive_control.benchmarks.figures import jitter_p99, latency_stats, RATE_HZ, SETTLE_S
-from mr_adaptive_control.nodes.common import make_executor, real_time_priority
+from mr_adaptive_control.nodes.runner import make_executor, real_time_priority
 
 
 def _qos():
