@@ -13,6 +13,7 @@ import math
 
 import numpy as np
 
+from mr_adaptive_control import strategies
 from mr_adaptive_control.core.dampers import PaperDamper
 from mr_adaptive_control.core.metrics import convergence_time
 from mr_adaptive_control.core.runner import run
@@ -21,6 +22,10 @@ from mr_adaptive_control.core.validation import ConfigError
 #: Defaults of the paper's El Centro scenario (README: why x5 and why the delay).
 DEFAULT_TIME_SCALE = 5.0
 DEFAULT_CONTROL_START = 1.0
+#: The paper's El Centro scenario as parameter values: the record played 5x faster after 1 s of
+#: quiet, control from 1 s (the plant sections of ``config/el_centro_*.yaml`` say the same).
+EL_CENTRO = {'excitation': 'el-centro', 'excitation.time_scale': DEFAULT_TIME_SCALE,
+             'excitation.delay': DEFAULT_CONTROL_START, 'control_start': DEFAULT_CONTROL_START}
 
 
 def noise_levels(fraction, overrides):
@@ -37,8 +42,6 @@ def noise_levels(fraction, overrides):
 
 def run_scenario(strategy, overrides, duration=None, dt=1e-3):
     """Run one strategy offline; return (plant, RunResult, metrics dict)."""
-    # here, not at the top: the strategy table still reads the nodes' (rclpy) parameter rows
-    from mr_adaptive_control import strategies
     values = strategies.scenario_values(strategy, **overrides)
     plant, controller = strategies.build(strategy, values, dt)
     if duration is None:

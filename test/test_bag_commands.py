@@ -15,8 +15,8 @@ import pytest
 
 from mr_adaptive_control import cli, scenario
 from mr_adaptive_control.bag.samples import write_synthetic_bag
+from mr_adaptive_control.scenario import EL_CENTRO
 
-EL_CENTRO = {'excitation.time_scale': 5.0, 'excitation.delay': 1.0, 'control_start': 1.0}
 
 
 def _mrac(capsys, *argv):

@@ -5,9 +5,8 @@ import pytest
 
 from mr_adaptive_control.core.plant import VoltageLink
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.scenario import run_scenario
+from mr_adaptive_control.scenario import EL_CENTRO, run_scenario
 
-EL_CENTRO = {'excitation.time_scale': 5.0, 'excitation.delay': 1.0, 'control_start': 1.0}
 
 
 def test_link_delays_by_whole_samples_and_holds_before_the_first_arrival():

@@ -15,9 +15,8 @@ from mr_adaptive_control.core.dampers import BoucWenDamper, SpencerDamper
 from mr_adaptive_control.core.dampers import PAPER_TRUE, PaperDamper, prescribed_stroke_loop
 from mr_adaptive_control.core.identifier import AdaptiveIdentifier
 from mr_adaptive_control.core.signals import Measurement
-from mr_adaptive_control.scenario import run_scenario
+from mr_adaptive_control.scenario import EL_CENTRO, run_scenario
 
-EL_CENTRO = {'excitation.time_scale': 5.0, 'excitation.delay': 1.0, 'control_start': 1.0}
 
 
 @pytest.fixture(scope='module')

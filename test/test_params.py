@@ -209,3 +209,29 @@ def test_the_diagnostics_period_is_live_on_the_plant_and_plant_physics_is_read_o
     finally:
         node.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def _params_files():
+    import glob
+    import yaml
+    for path in sorted(glob.glob(os.path.join(ROOT, 'config', '*.yaml'))):
+        with open(path) as handle:
+            yield os.path.basename(path), yaml.safe_load(handle)
+
+
+@pytest.mark.parametrize('name,content', list(_params_files()))
+def test_every_key_of_a_shipped_params_file_is_a_parameter_of_a_node_it_reaches(name, content):
+    """ROS ignores a key no node declares: a typo would silently be the default."""
+    from mr_adaptive_control.scenario import EL_CENTRO
+    for section, body in content.items():
+        node = section.rsplit('/', 1)[-1]
+        keys = set(body['ros__parameters'])
+        if node == 'graph':
+            assert keys == {'nodes'} and set(body['ros__parameters']['nodes']) <= set(
+                params.NODES), (name, section)
+            continue
+        reached = params.NODES[node] if node != '**' else params.PARAMETERS
+        assert keys <= set(reached), (name, section, sorted(keys - set(reached)))
+        params.validate(body['ros__parameters'])
+        if node == 'plant' and name.startswith('el_centro_'):
+            assert {k: body['ros__parameters'][k] for k in EL_CENTRO} == EL_CENTRO, name

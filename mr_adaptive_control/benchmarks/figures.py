@@ -8,11 +8,13 @@ their own voltage (held or fail-safe).
 
 import numpy as np
 
+from mr_adaptive_control.scenario import EL_CENTRO
+
 #: The lockstep rows' rate (the nodes' default ``rate_hz``) and the main real-time rate.
 RATE_HZ = 1000.0
 #: Seconds of start-up left out of every real-time row's statistics.
 SETTLE_S = 1.0
-SCENARIO = {'excitation.time_scale': 5.0, 'control_start': 0.2}
+SCENARIO = dict(EL_CENTRO, **{'excitation.delay': 0.0, 'control_start': 0.2})
 #: (p99 latency ms, late share) goals: one process (composed), four processes.
 GOALS = {'composed': (0.5, 0.001), 'processes': (1.0, 0.01)}
 

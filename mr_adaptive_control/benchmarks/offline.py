@@ -16,7 +16,7 @@ from mr_adaptive_control import strategies
 from mr_adaptive_control.core.runner import run
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.core.structure import ShearBuilding
-from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
+from mr_adaptive_control.scenario import EL_CENTRO
 
 
 def _timed(func, repeat):
@@ -45,9 +45,7 @@ def structure_floor(seconds, dt=1e-3):
 
 def offline_speed(strategy, damper, seconds):
     """Return simulated s per wall s of the offline loop of ``strategy`` with ``damper``."""
-    values = strategies.scenario_values(strategy, **{
-        'damper.model': damper, 'excitation.time_scale': DEFAULT_TIME_SCALE,
-        'excitation.delay': DEFAULT_CONTROL_START, 'control_start': DEFAULT_CONTROL_START})
+    values = strategies.scenario_values(strategy, **EL_CENTRO, **{'damper.model': damper})
     plant, controller = strategies.build(strategy, values, 1e-3)
     run(plant, controller, 0.05)                      # compile/warm up
     return seconds / _timed(lambda: run(plant, controller, seconds), 3)

@@ -23,7 +23,7 @@ from mr_adaptive_control.bag.writer import BagWriter
 from mr_adaptive_control.benchmarks import host
 from mr_adaptive_control.benchmarks.children import installed_env, PACKAGE, stop
 from mr_adaptive_control.harness import run_graph
-from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
+from mr_adaptive_control.scenario import EL_CENTRO
 
 #: Recorder stages: total messages/s across the contract's data topics.
 RECORDER_RATES = (10000, 20000, 40000)
@@ -190,10 +190,7 @@ def recorder_throughput(prefix, directory, stage_s, rates=RECORDER_RATES, priori
 
 def bag_bytes(directory, simulated):
     """Record a 1 kHz adaptive lockstep run into a bag; return its bytes per simulated s."""
-    run = run_graph('adaptive', {'excitation.time_scale': DEFAULT_TIME_SCALE,
-                                 'excitation.delay': DEFAULT_CONTROL_START,
-                                 'control_start': DEFAULT_CONTROL_START},
-                    duration=simulated, bag_dir=os.path.join(directory, 'bag_bytes'))
+    run = run_graph('adaptive', dict(EL_CENTRO), duration=simulated, bag_dir=os.path.join(directory, 'bag_bytes'))
     files = 0
     for root, _, names in os.walk(run.bag):
         files += sum(os.path.getsize(os.path.join(root, name)) for name in names)
