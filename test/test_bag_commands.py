@@ -235,7 +235,7 @@ FOREIGN_DAMPER = {'sigma_a': 1.0872e5 * 1.2 * 0.8, 'sigma_0': 4.9616e5 * 1.2 * 1
 def foreign_bag(tmp_path_factory):
     """Write the III.C experiment on FOREIGN_DAMPER with rosbags' writer (no custom_data)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from mr_adaptive_control.bag.samples import typestore
+    from mr_adaptive_control.bag.msgdefs import typestore
     from mr_adaptive_control.bag.shipped import section_3c_inputs
     from mr_adaptive_control.core.dampers import PaperDamper
     store = typestore()

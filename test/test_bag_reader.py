@@ -9,9 +9,10 @@ import pytest
 import yaml
 
 from mr_adaptive_control.bag.info import bag_info, format_info
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.bag.repair import repair
-from mr_adaptive_control.bag.samples import cdr_message, typestore, write_synthetic_bag
+from mr_adaptive_control.bag.samples import cdr_message, write_synthetic_bag
 
 START = 1_700_000_000 * 10**9
 

@@ -18,9 +18,10 @@ import time
 import pytest
 
 from mr_adaptive_control import topics as contract
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.reader import open_bag
 from mr_adaptive_control.bag.repair import repair
-from mr_adaptive_control.bag.samples import cdr_message, typestore, write_synthetic_bag
+from mr_adaptive_control.bag.samples import cdr_message, write_synthetic_bag
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 VENV_PY = os.path.join(REPO, '.venv', 'bin', 'python')

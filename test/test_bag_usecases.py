@@ -16,8 +16,9 @@ import pytest
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag.excitation import ground_motion_from_bag, is_bag_path
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.reader import BagError, open_bag
-from mr_adaptive_control.bag.samples import typestore, write_synthetic_bag
+from mr_adaptive_control.bag.samples import write_synthetic_bag
 
 MEASUREMENT = [t.name for t in T.MEASUREMENT_TOPICS]
 

@@ -11,7 +11,8 @@ from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import open_bag
 from mr_adaptive_control.bag.samples import cdr_message, write_synthetic_bag
-from mr_adaptive_control.bag.writer import BagWriteError, BagWriter, header_stamp_ns
+from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
+from mr_adaptive_control.cdr import header_stamp_ns
 
 START = 1_700_000_000 * 10**9
 

@@ -16,7 +16,7 @@ import pytest
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag import open_bag
-from mr_adaptive_control.bag.writer import header_stamp_ns
+from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.harness import Probe, Processes
 
 pytestmark = pytest.mark.ros

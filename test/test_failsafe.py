@@ -31,9 +31,10 @@ import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag import open_bag
-from mr_adaptive_control.bag.writer import header_stamp_ns
+from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.harness import Probe, Processes
 
 pytestmark = pytest.mark.ros
@@ -102,7 +103,7 @@ def _read_bag(path):
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.serialization import deserialize_message
-    decoder = T.JointStateDecoder()
+    decoder = cdr.JointStateDecoder()
     out = {'state': [], 'applied': {}, 'applied_at': {}, 'applied_k': [], 'voltage': [],
            'plant': []}
     for topic, log_ns, _, data in open_bag(path).messages():

@@ -16,16 +16,17 @@ import rclpy
 from rclpy.parameter import Parameter
 from test_identifier import stroke_record
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes.common import WARN
 
 N_FLOORS = 3
 DT_NS = 1_000_000
 V_MAX = 2.25
-_STATE = T.JointStateEncoder(T.floor_names(N_FLOORS) + [T.STROKE_NAME], 'ground',
-                             n_velocity=N_FLOORS + 1)
-_SCALAR = T.Vector3StampedEncoder('damper')
-_VOLTAGE = T.JointStateEncoder([T.VOLTAGE_NAME])
+_STATE = cdr.JointStateEncoder(T.floor_names(N_FLOORS) + [T.STROKE_NAME], 'ground',
+                               n_velocity=N_FLOORS + 1)
+_SCALAR = cdr.Vector3StampedEncoder('damper')
+_VOLTAGE = cdr.JointStateEncoder([T.VOLTAGE_NAME])
 
 
 class _Recorder:
@@ -112,7 +113,7 @@ def test_glitching_force_and_stroke_rate_are_rejected_reported_and_harmless(cont
         values = {kv.key: kv.value for kv in ident.diag.pub.sent[-1].status[0].values}
         assert (values['rejected'], values['implausible_force'],
                 values['implausible_stroke_rate']) == ('5', '3', '2')
-        decode = T.JointStateDecoder().decode
+        decode = cdr.JointStateDecoder().decode
         volts = [decode(data)[1][0] for data in inverse.voltage_pub.sent]
         assert len(volts) == rate.size
         assert all(0.0 <= v <= V_MAX for v in volts)

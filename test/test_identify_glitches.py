@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag.identify import identify
 from mr_adaptive_control.bag.reader import open_bag
@@ -40,8 +41,8 @@ def _glitched_copy(path, topic, value):
                     else:       # the contract's own packing (rclpy pads JointState)
                         velocity = list(msg.velocity)
                         velocity[msg.name.index(T.STROKE_NAME)] = value
-                        encoder = T.JointStateEncoder(list(msg.name), msg.header.frame_id,
-                                                      n_velocity=len(velocity))
+                        encoder = cdr.JointStateEncoder(list(msg.name), msg.header.frame_id,
+                                                        n_velocity=len(velocity))
                         stamp = msg.header.stamp
                         data = encoder.encode(stamp.sec * 10 ** 9 + stamp.nanosec,
                                               list(msg.position), velocity)

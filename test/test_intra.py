@@ -9,6 +9,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.harness import Graph, STRATEGIES
 from mr_adaptive_control.nodes import intra
@@ -17,7 +18,7 @@ from mr_adaptive_control.nodes.common import make_executor
 pytestmark = pytest.mark.ros
 
 TOPIC = 'intra_test'
-ENCODE = T.JointStateEncoder(['v']).encode
+ENCODE = cdr.JointStateEncoder(['v']).encode
 
 
 class _Context:
@@ -66,7 +67,7 @@ def ctx():
 
 
 def _stamps(received):
-    decode = T.JointStateDecoder().decode
+    decode = cdr.JointStateDecoder().decode
     return [decode(data)[0] for data in received]
 
 
@@ -208,7 +209,7 @@ def test_lockstep_graph_with_a_reader_elsewhere_delivers_every_message_once(ctx,
     assert run.counters['on_time'] == 3000
     stamps = {name: [] for name in names}
     for topic, _, _, data in open_bag(run.bag).messages(set(names)):
-        stamps[topic].append(T.JointStateDecoder().decode(bytes(data))[0])
+        stamps[topic].append(cdr.JointStateDecoder().decode(bytes(data))[0])
     for name, got in stamps.items():
         assert len(got) == len(set(got)), f'{name}: {len(got) - len(set(got))} duplicates'
         assert len(got) >= 3000, f'{name}: {len(got)} messages'

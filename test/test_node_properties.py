@@ -33,6 +33,7 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes.common import NEW_TIMELINE_SAMPLES, SampleAssembler
 
@@ -65,19 +66,19 @@ STAMPS = st.one_of(
 
 
 # -- CDR payloads of the contract topics ------------------------------------------------------
-_STATE = T.JointStateEncoder(T.floor_names(N_FLOORS) + [T.STROKE_NAME], 'ground',
-                             n_velocity=N_FLOORS + 1)
-_STATE_SHORT = T.JointStateEncoder(T.floor_names(1) + [T.STROKE_NAME], 'ground',
-                                   n_velocity=1)          # malformed: velocity too short
-_ACC = T.JointStateEncoder(T.floor_names(N_FLOORS), 'ground')
-_ACC_LONG = T.JointStateEncoder(T.floor_names(N_FLOORS + 2), 'ground')
-_SCALAR = T.Vector3StampedEncoder('damper')
-_VOLTAGE = T.JointStateEncoder([T.VOLTAGE_NAME])
-_EMPTY = T.JointStateEncoder([])
-_ESTIMATE = T.JointStateEncoder(T.ESTIMATE_NAMES())
-_ESTIMATE_SHORT = T.JointStateEncoder(T.ESTIMATE_NAMES()[:5])
-_BUNDLE = T.JointStateEncoder(T.bundle_names(N_FLOORS), 'ground')
-_BUNDLE_SHORT = T.JointStateEncoder(T.bundle_names(N_FLOORS)[:-1], 'ground')
+_STATE = cdr.JointStateEncoder(T.floor_names(N_FLOORS) + [T.STROKE_NAME], 'ground',
+                               n_velocity=N_FLOORS + 1)
+_STATE_SHORT = cdr.JointStateEncoder(T.floor_names(1) + [T.STROKE_NAME], 'ground',
+                                     n_velocity=1)          # malformed: velocity too short
+_ACC = cdr.JointStateEncoder(T.floor_names(N_FLOORS), 'ground')
+_ACC_LONG = cdr.JointStateEncoder(T.floor_names(N_FLOORS + 2), 'ground')
+_SCALAR = cdr.Vector3StampedEncoder('damper')
+_VOLTAGE = cdr.JointStateEncoder([T.VOLTAGE_NAME])
+_EMPTY = cdr.JointStateEncoder([])
+_ESTIMATE = cdr.JointStateEncoder(T.ESTIMATE_NAMES())
+_ESTIMATE_SHORT = cdr.JointStateEncoder(T.ESTIMATE_NAMES()[:5])
+_BUNDLE = cdr.JointStateEncoder(T.bundle_names(N_FLOORS), 'ground')
+_BUNDLE_SHORT = cdr.JointStateEncoder(T.bundle_names(N_FLOORS)[:-1], 'ground')
 
 
 def _stamp_ok(ns):
@@ -191,7 +192,7 @@ class _Recorder:
 
     def voltages(self):
         """Return the position[0] of every JointState payload (NaN when empty)."""
-        decode = T.JointStateDecoder().decode
+        decode = cdr.JointStateDecoder().decode
         out = []
         for data in self.sent:
             _, position, _ = decode(data)

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.core.validation import ConfigError
@@ -66,14 +67,14 @@ def test_packed_joint_state_is_standard_cdr_and_decodes_exactly(names, frame_id,
     rng = np.random.default_rng(2)
     position = rng.normal(size=len(names)).tolist()
     velocity = rng.normal(size=n_velocity).tolist()
-    data = T.JointStateEncoder(names, frame_id, n_velocity=n_velocity).encode(
+    data = cdr.JointStateEncoder(names, frame_id, n_velocity=n_velocity).encode(
         123_456_789_012, position, velocity)
     msg = deserialize_message(data, JointState)
     assert list(msg.name) == names and msg.header.frame_id == frame_id
     assert T.stamp_to_ns(msg.header.stamp) == 123_456_789_012
     assert list(msg.position) == position and list(msg.velocity) == velocity
     assert len(msg.effort) == 0
-    decoder = T.JointStateDecoder()
+    decoder = cdr.JointStateDecoder()
     for _ in range(2):        # the second time through the remembered name block
         assert decoder.fast(data) == (123_456_789_012, tuple(position), tuple(velocity))
     typed = T.vector_message(T.ns_to_stamp(5_000_000_001), names, position,
@@ -87,14 +88,14 @@ def test_packed_wrench_accel_and_clock_are_standard_cdr(frame_id):
     from geometry_msgs.msg import AccelStamped, WrenchStamped
     from rclpy.serialization import deserialize_message, serialize_message
     from rosgraph_msgs.msg import Clock
-    data = T.Vector3StampedEncoder(frame_id).encode(7_000_000_003, 1.0 / 3)
+    data = cdr.Vector3StampedEncoder(frame_id).encode(7_000_000_003, 1.0 / 3)
     wrench = deserialize_message(data, WrenchStamped)
     assert wrench.wrench.force.x == 1.0 / 3 and wrench.header.frame_id == frame_id
     assert deserialize_message(data, AccelStamped).accel.linear.x == 1.0 / 3
-    assert T.fast_vector3_stamped(data) == (7_000_000_003, 1.0 / 3)
+    assert cdr.fast_vector3_stamped(data) == (7_000_000_003, 1.0 / 3)
     typed = serialize_message(T.scalar_wrench(T.ns_to_stamp(9), 2.5, frame_id))
-    assert T.fast_vector3_stamped(typed) == (9, 2.5)
-    clock = deserialize_message(T.encode_clock(3_000_000_005), Clock)
+    assert cdr.fast_vector3_stamped(typed) == (9, 2.5)
+    clock = deserialize_message(cdr.encode_clock(3_000_000_005), Clock)
     assert (clock.clock.sec, clock.clock.nanosec) == (3, 5)
 
 

@@ -17,8 +17,8 @@ import os
 
 import numpy as np
 
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.reader import BagError, open_bag
-from mr_adaptive_control.bag.samples import typestore
 
 GROUND_TOPIC = '/ground/acceleration'
 _ACCEL = 'geometry_msgs/msg/AccelStamped'

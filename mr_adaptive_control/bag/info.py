@@ -15,7 +15,7 @@ import statistics
 
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import open_bag
-from mr_adaptive_control.bag.writer import header_stamp_ns
+from mr_adaptive_control.cdr import header_stamp_ns
 
 _MAX_INTERVALS = 200_000
 

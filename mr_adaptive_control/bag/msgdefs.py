@@ -41,6 +41,8 @@ def split_type(type_name):
 def _share_dirs(package):
     """Yield candidate share directories of ``package``: ament index, then the Python prefix."""
     try:
+        # here, not at the top: the ament index is there only with ROS; without it the
+        # definitions are looked up under the Python prefix
         from ament_index_python.packages import get_package_share_directory
         yield get_package_share_directory(package)
     except (ImportError, LookupError, ValueError, OSError):
@@ -78,11 +80,20 @@ def _dependencies(text, package):
     return sorted(found)
 
 
+@functools.lru_cache(maxsize=1)
+def typestore():
+    """Return the rosbags Jazzy type store."""
+    # here, not at the top: rosbags takes most of a second to import, and the recorder and
+    # replay nodes import this module at start-up but need rosbags only for a type whose
+    # definition is not installed
+    from rosbags.typesys import get_typestore, Stores
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
 def _rosbags_definition(type_name):
     """Return the rosbags type store's ``ros2msg`` text for ``type_name`` or None."""
     try:
-        from rosbags.typesys import get_typestore, Stores
-        store = get_typestore(Stores.ROS2_JAZZY)
+        store = typestore()
         package, name = split_type(type_name)
         text, _ = store.generate_msgdef(f'{package}/msg/{name}', ros_version=2)
     except Exception:  # noqa: B902 - any failure means "not known there"
@@ -130,8 +141,7 @@ def type_hash(type_name):
             if entry.get('type_name') == full:
                 return entry.get('hash_string', '')
     try:
-        from rosbags.typesys import get_typestore, Stores
-        return get_typestore(Stores.ROS2_JAZZY).hash_rihs01(f'{package}/msg/{name}')
+        return typestore().hash_rihs01(f'{package}/msg/{name}')
     except Exception:  # noqa: B902 - any failure means "not known"
         return ''
 

@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 
-from mr_adaptive_control.bag.samples import typestore
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.writer import BagWriter
 
 STROKE_NAME = 'damper_stroke'

@@ -8,19 +8,11 @@ for byte. ``cdr_message`` covers every type the contract uses;
 ``write_synthetic_bag`` writes a bag of all contract topics at a given rate with ``BagWriter``.
 """
 
-import functools
-
 import numpy as np
 
 from mr_adaptive_control import topics as contract
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.writer import BagWriter
-
-
-@functools.lru_cache(maxsize=1)
-def typestore():
-    """Return the rosbags Jazzy type store."""
-    from rosbags.typesys import get_typestore, Stores
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def _header(store, stamp_ns, frame_id=''):

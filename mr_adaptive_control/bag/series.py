@@ -13,8 +13,8 @@ cannot decode raises ``BagError`` naming the topic, so a corrupt message is one 
 
 import numpy as np
 
+from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.reader import BagError
-from mr_adaptive_control.bag.samples import typestore
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 #: Largest difference, as a fraction of a signal's peak (:func:`peak_scaled_difference`), still

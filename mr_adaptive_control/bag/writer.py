@@ -18,13 +18,14 @@ optional ``max_bytes`` / ``max_duration`` split the bag into several files as ``
 """
 
 import os
-import struct
 import time
 
 import yaml
 
+from mr_adaptive_control import __version__
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.mcap_file import McapFileWriter
+from mr_adaptive_control.cdr import header_stamp_ns
 
 #: rosbag2's metadata format version in Jazzy.
 METADATA_VERSION = 9
@@ -32,8 +33,6 @@ METADATA_VERSION = 9
 STORAGE_ID = 'mcap'
 
 _COMPRESSIONS = ('zstd', 'lz4', 'none')
-_STAMP_LE = struct.Struct('<iI')
-_STAMP_BE = struct.Struct('>iI')
 
 
 class BagWriteError(RuntimeError):
@@ -73,19 +72,6 @@ def _dump_yaml(data):
     return yaml.safe_dump(data, default_flow_style=False, sort_keys=False)
 
 
-def header_stamp_ns(data):
-    """
-    Return the ``int32 sec, uint32 nanosec`` stamp leading a CDR message, in ns, or None.
-
-    A stamped message (std_msgs/Header or builtin_interfaces/Time first) starts, after the
-    4-byte encapsulation header, with the stamp; byte 1 of the encapsulation gives the endianness.
-    """
-    if len(data) < 12:
-        return None
-    sec, nanosec = (_STAMP_LE if data[1] & 1 else _STAMP_BE).unpack_from(data, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
 class _TopicState:
     """What the writer knows of one topic."""
 
@@ -123,7 +109,6 @@ class BagWriter:
         self.flush_interval_ns = int(flush_interval * 1e9)
         self.max_bytes = int(max_bytes)
         self.max_duration_ns = int(max_duration * 1e9)
-        from mr_adaptive_control import __version__
         self.custom_data = {'mr_adaptive_control.version': __version__}
         self.custom_data.update({str(k): str(v) for k, v in (custom_data or {}).items()})
         if library is None:

@@ -62,6 +62,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes import intra, process
@@ -631,7 +632,7 @@ class SampleNode(Node):
             T.PLANT_RUNNING.qos)
         self.voltage_pub = None
         self._watch_stale = False
-        self._voltage_encoder = T.JointStateEncoder([T.VOLTAGE_NAME])
+        self._voltage_encoder = cdr.JointStateEncoder([T.VOLTAGE_NAME])
         if self.PUBLISHES_VOLTAGE:
             self.voltage_pub = self.publisher_for(T.VOLTAGE)
             if not self.lockstep:

@@ -17,6 +17,7 @@ only to the sensor topics the identifier reads: ``/structure/state`` (stroke rat
 
 import math
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
@@ -37,7 +38,7 @@ class DamperIdentifierNode(SampleNode):
         super().__init__(name, **kwargs)
         self.fields = _fields()
         self.pub = self.publisher_for(T.DAMPER_ESTIMATE)
-        self._encoder = T.JointStateEncoder(self.fields)
+        self._encoder = cdr.JointStateEncoder(self.fields)
         self._nan = [math.nan] * len(self.fields)
 
     def build(self, values):

@@ -48,6 +48,7 @@ from rclpy.time import Time
 from rclpy.time_source import TimeSource
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import builders, intra
 from mr_adaptive_control.nodes.common import check_time_mode, declare_table, Diagnostics
@@ -99,7 +100,7 @@ class PlantNode(Node):
                                              T.node_name_of(T.PLANT_RUNNING),
                                              T.PLANT_RUNNING.qos)
         self._clock_every = max(1, round(self.params['clock_period'] / self.sample_clock.dt))
-        self._decode_voltage = T.JointStateDecoder().decode
+        self._decode_voltage = cdr.JointStateDecoder().decode
         self.voltage_sub = intra.subscribe(self, T.message_class(T.VOLTAGE),
                                            T.node_name_of(T.VOLTAGE), self._on_voltage,
                                            T.sample_qos(T.VOLTAGE, reliability))
@@ -199,7 +200,7 @@ class PlantNode(Node):
         if self.clock_pub is not None:
             self.get_clock().set_ros_time_override(Time(nanoseconds=ns))
             if k % self._clock_every == 0:
-                self.clock_pub.publish(T.encode_clock(ns))
+                self.clock_pub.publish(cdr.encode_clock(ns))
         meas = self.plant.measure()
         payloads = self._encoder.encode(ns, meas)
         now = time.monotonic()

@@ -39,7 +39,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from mr_adaptive_control import __version__
 from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag import msgdefs
-from mr_adaptive_control.bag.writer import BagWriteError, BagWriter, header_stamp_ns
+from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
+from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes import intra, process
 

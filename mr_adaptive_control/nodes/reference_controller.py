@@ -11,6 +11,7 @@ reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``.
 
 import math
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
@@ -28,7 +29,7 @@ class ReferenceControllerNode(SampleNode):
         super().__init__(name, **kwargs)
         self.fc_pub = self.publisher_for(T.FORCE_COMMAND)
         self.state_pub = self.publisher_for(self.STATE_TOPIC)
-        self._fc_encoder = T.Vector3StampedEncoder('damper')
+        self._fc_encoder = cdr.Vector3StampedEncoder('damper')
         self._state_names = None
         self._state_encoder = None
 
@@ -53,7 +54,7 @@ class ReferenceControllerNode(SampleNode):
         names = tuple(telemetry)
         if names != self._state_names:
             self._state_names = names
-            self._state_encoder = T.JointStateEncoder(names)
+            self._state_encoder = cdr.JointStateEncoder(names)
         self.state_pub.publish(self._state_encoder.encode(
             ns, [float(v) for v in telemetry.values()]))
         return math.isfinite(fc)

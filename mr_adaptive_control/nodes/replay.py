@@ -34,7 +34,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import BagError, open_bag
-from mr_adaptive_control.bag.writer import header_stamp_ns
+from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.nodes import process
 from mr_adaptive_control.nodes.recorder import declare_number, message_class, RecorderError
 
