@@ -36,6 +36,7 @@ process). The plant then drives the run: each voltage stamped t_k steps it, so
 """
 
 from dataclasses import dataclass
+import json
 import math
 import os
 import signal
@@ -45,6 +46,7 @@ import tempfile
 import threading
 import time
 
+from ament_index_python.packages import get_package_prefix
 import numpy as np
 import rclpy
 from rclpy.node import Node
@@ -52,35 +54,20 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 
+from mr_adaptive_control import scenario, strategies
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.bag.offline import run_bag_name
 from mr_adaptive_control.core.runner import RunResult
-from mr_adaptive_control.nodes import intra
+from mr_adaptive_control.nodes import builders, intra
 from mr_adaptive_control.nodes.common import make_executor
+from mr_adaptive_control.nodes.graph import NODE_CLASSES
+from mr_adaptive_control.nodes.recorder import RecorderNode
 
 PACKAGE = 'mr_adaptive_control'
 
 
-def _node_classes():
-    """Return {node name: class} (imported lazily: the adaptive nodes need the full core)."""
-    from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
-    from mr_adaptive_control.nodes.plant import PlantNode
-    classes = {'plant': PlantNode, 'constant_voltage': ConstantVoltageNode}
-    for name, module, cls in (
-            ('damper_identifier', 'damper_identifier', 'DamperIdentifierNode'),
-            ('inverse_controller', 'inverse_controller', 'InverseControllerNode'),
-            ('reference_controller', 'reference_controller', 'ReferenceControllerNode'),
-            ('lqg_controller', 'lqg_controller', 'LQGControllerNode')):
-        try:
-            mod = __import__(f'mr_adaptive_control.nodes.{module}', fromlist=[cls])
-            classes[name] = getattr(mod, cls)
-        except ImportError:
-            pass
-    return classes
-
-
 #: Node names the harness (and the ``graph`` executable) can build.
-NODES = ('plant', 'damper_identifier', 'inverse_controller', 'reference_controller',
-         'lqg_controller', 'constant_voltage')
+NODES = tuple(NODE_CLASSES)
 
 #: Node sets of the paper's strategies.
 STRATEGIES = {
@@ -195,7 +182,6 @@ class Graph:
 
     def __init__(self, nodes, params=None, node_params=None, lockstep=True, collect=None,
                  domain_id=None, namespace=None):
-        classes = _node_classes()
         self.lockstep = bool(lockstep)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
@@ -207,9 +193,9 @@ class Graph:
         try:
             for entry in nodes:
                 kind, name = entry if isinstance(entry, tuple) else (entry, entry)
-                if kind not in classes:
+                if kind not in NODE_CLASSES:
                     raise ValueError(f'unknown node {kind!r}: expected one of '
-                                     f'{", ".join(sorted(classes))}')
+                                     f'{", ".join(sorted(NODE_CLASSES))}')
                 values = dict(shared)
                 if kind == 'plant':
                     values['autostart'] = False
@@ -220,7 +206,7 @@ class Graph:
                           'use_global_arguments': False, 'start_parameter_services': False}
                 if namespace:
                     kwargs['namespace'] = namespace
-                self.nodes[name] = classes[kind](name, **kwargs)
+                self.nodes[name] = NODE_CLASSES[kind](name, **kwargs)
             rate = float(shared.get('rate_hz', 1000.0))
             self.sample_clock = T.SampleClock.from_rate(rate)
             if collect is None:
@@ -472,8 +458,6 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     ``timeout``: wall seconds for the run (default 60 + 30 per simulated second), then
     TimeoutError.
     """
-    from mr_adaptive_control import scenario, strategies
-    from mr_adaptive_control.nodes import builders
     values = strategies.scenario_values(strategy, **overrides)
     clock = T.SampleClock.from_rate(values['rate_hz'])
     if duration is None:
@@ -506,9 +490,6 @@ _RECORDER_NAME = 'harness_recorder'
 
 def _add_recorder(graph, bag_dir, strategy, values):
     """Add a RecorderNode of every contract topic to ``graph``; return it."""
-    import json
-    from mr_adaptive_control.nodes.recorder import RecorderNode
-    from mr_adaptive_control.bag.offline import run_bag_name
     name = run_bag_name(values, strategy)
     out = os.path.join(str(bag_dir), name)
     suffix = 1
@@ -542,7 +523,6 @@ def simulate_graph(strategy, overrides, duration=None, bag_dir=None):
 # -- separate processes ----------------------------------------------------------------------
 def package_prefix():
     """Return the install prefix of the package from the ament index (as ``ros2 run`` does)."""
-    from ament_index_python.packages import get_package_prefix
     return get_package_prefix(PACKAGE)
 
 

@@ -236,7 +236,7 @@ def foreign_bag(tmp_path_factory):
     """Write the III.C experiment on FOREIGN_DAMPER with rosbags' writer (no custom_data)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from mr_adaptive_control.bag.msgdefs import typestore
-    from mr_adaptive_control.bag.shipped import section_3c_inputs
+    from mr_adaptive_control.shipped_bags import section_3c_inputs
     from mr_adaptive_control.core.dampers import PaperDamper
     store = typestore()
     types = store.types

@@ -14,7 +14,7 @@ import os
 import pytest
 
 from mr_adaptive_control import cli
-from mr_adaptive_control.bag import shipped
+from mr_adaptive_control import shipped_bags as shipped
 from mr_adaptive_control.bag.samples import cdr_message
 from mr_adaptive_control.nodes.recorder import LogTimeline, REORDER_NS, STAMP_TRUST_NS
 

@@ -9,13 +9,13 @@ import warnings
 import numpy as np
 import pytest
 
-from mr_adaptive_control.bag.shipped import section_3c_inputs
 from mr_adaptive_control.core import metrics as met
 from mr_adaptive_control.core.dampers import BoucWenDamper, SpencerDamper
 from mr_adaptive_control.core.dampers import PAPER_TRUE, PaperDamper, prescribed_stroke_loop
 from mr_adaptive_control.core.identifier import AdaptiveIdentifier
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.scenario import run_scenario
+from mr_adaptive_control.shipped_bags import section_3c_inputs
 
 EL_CENTRO = {'excitation.time_scale': 5.0, 'excitation.delay': 1.0, 'control_start': 1.0}
 

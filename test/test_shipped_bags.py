@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from mr_adaptive_control.bag import shipped
+from mr_adaptive_control import shipped_bags as shipped
 from mr_adaptive_control.bag.reader import open_bag
 
 BAGS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'bags')

@@ -1,9 +1,17 @@
 """
 Bags: rosbag2-compatible MCAP recording, reading, repair and info, without rosbag2.
 
-Design note: this package imports no rclpy, so offline tools (``mrac bag info``, ``mrac bag
-repair``, ``mrac report``) work without a ROS graph; the ROS side lives in
-``mr_adaptive_control.nodes.recorder`` and ``mr_adaptive_control.nodes.replay``. The functions
+Design note: the modules that read, write, repair and analyse bags (``reader``, ``writer``,
+``mcap_file``, ``msgdefs``, ``info``, ``repair``, ``series``, ``excitation``, ``identify``,
+``offline``, ``report``) import no ROS package, so the offline tools (``mrac bag info``, ``mrac
+bag repair``, ``mrac report``) work without ROS (``test/test_layers.py`` imports them with ROS
+blocked; ``identify``, ``offline`` and the uncontrolled reference of ``report`` still take
+parameter defaults or the contract's QoS from the ROS layer when they run). ``samples``
+(synthetic bags of the contract's topics, for tests) and ``robustness`` read the contract,
+``commands`` (the ``mrac`` verbs) imports the recorder and replay nodes when one of them runs;
+the ROS side lives in ``mr_adaptive_control.nodes.recorder`` and
+``mr_adaptive_control.nodes.replay``. The shipped example bags are made by
+``mr_adaptive_control.shipped_bags`` (through the node graph). The functions
 the CLI calls, each raising ``BagError`` (or ``ReplayError``/``RecorderError``) whose ``str()`` is
 one line for the user:
 

@@ -4,8 +4,9 @@ The bag subcommands of ``mrac``: bag info/repair, replay, record, identify, repo
 Design note: ``register(subparsers)`` adds them to ``mrac``'s parser (``cli.build_parser``
 calls it once). Each command turns the bag tools' errors (``BagError``, ``BagWriteError``,
 ``ReplayError``, ``RecorderError``) into ``ConfigError``, which ``cli.main`` prints as one line
-with exit code 2; warnings go to stderr as ``mrac: warning: ...`` lines. The ROS commands
-(``replay``, ``record``) import rclpy only when run.
+with exit code 2; warnings go to stderr as ``mrac: warning: ...`` lines. The commands that
+need ROS (``replay``, ``record``, ``bags regenerate``) import rclpy only when run, so the
+offline ones work without it.
 
 - ``mrac bag info BAG [--json]``: topics, counts, rates, duration, gaps, drops.
 - ``mrac bag repair BAG [--out DIR]``: rebuild summary, indexes and metadata.yaml into a copy.
@@ -16,12 +17,20 @@ with exit code 2; warnings go to stderr as ``mrac: warning: ...`` lines. The ROS
   (``bag.identify``), with identifier parameters by their ROS names.
 - ``mrac report BAG... --out DIR``: the paper's figures as PNG (``bag.report``).
 - ``mrac bags regenerate [--out DIR] [--offline]``: rewrite the shipped example bags
-  (``bag.shipped``).
+  (``shipped_bags``).
 """
 
 import json
 import sys
 
+import yaml
+
+from mr_adaptive_control.bag.identify import format_identify, identify
+from mr_adaptive_control.bag.info import bag_info, format_info
+from mr_adaptive_control.bag.reader import BagError
+from mr_adaptive_control.bag.repair import repair
+from mr_adaptive_control.bag.report import report
+from mr_adaptive_control.bag.writer import BagWriteError
 from mr_adaptive_control.core.validation import ConfigError
 
 
@@ -30,18 +39,12 @@ def _warn(text):
     print(f'mrac: warning: {text}', file=sys.stderr)
 
 
-def _bag_errors():
-    """Return the exception classes of the bag package (no rclpy needed)."""
-    from mr_adaptive_control.bag.reader import BagError
-    from mr_adaptive_control.bag.writer import BagWriteError
-    return (BagError, BagWriteError)
-
-
 def _guarded(func, ros=False):
     """Wrap a command so the bag tools' errors become one-line ConfigErrors."""
     def command(args):
-        errors = _bag_errors()
+        errors = (BagError, BagWriteError)
         if ros:
+            # here, not at the top: the ROS commands import rclpy only when run (module note)
             from mr_adaptive_control.nodes.recorder import RecorderError
             from mr_adaptive_control.nodes.replay import ReplayError
             errors += (RecorderError, ReplayError)
@@ -64,7 +67,6 @@ def _json_default(value):
 
 def cmd_bag_info(args):
     """Print what a bag holds (``ros2 bag info``-like, or JSON)."""
-    from mr_adaptive_control.bag.info import bag_info, format_info
     info = bag_info(args.bag, warn=None if args.json else _warn)
     if args.json:
         print(json.dumps(info, default=_json_default))
@@ -76,7 +78,6 @@ def cmd_bag_info(args):
 
 def cmd_bag_repair(args):
     """Rebuild a bag's indexes, summary and metadata.yaml into a new directory."""
-    from mr_adaptive_control.bag.repair import repair
     out = repair(args.bag, out=args.out, warn=_warn)
     print(f'repaired bag: {out}')
     return 0
@@ -84,7 +85,7 @@ def cmd_bag_repair(args):
 
 def cmd_replay(args):
     """Publish a bag's messages with their original timing."""
-    from mr_adaptive_control.nodes.replay import replay
+    from mr_adaptive_control.nodes.replay import replay  # rclpy: only when run (module note)
     if not args.rate > 0.0:
         raise ConfigError(f'--rate must be > 0, got {args.rate}')
     if args.start < 0.0:
@@ -99,7 +100,7 @@ def cmd_replay(args):
 
 def cmd_record(args):
     """Record topics of a live graph into a bag until Ctrl-C or --duration."""
-    from mr_adaptive_control.nodes.recorder import default_bag_name, record
+    from mr_adaptive_control.nodes.recorder import default_bag_name, record  # rclpy, as above
     out = args.out_option or args.out or default_bag_name()
     if args.duration is not None and not args.duration > 0.0:
         raise ConfigError(f'--duration must be > 0, got {args.duration}')
@@ -112,7 +113,6 @@ def cmd_record(args):
 
 def cmd_identify(args):
     """Re-run the damper identifier offline on a bag and print what it finds."""
-    from mr_adaptive_control.bag.identify import format_identify, identify
     result = identify(args.bag, warn=None if args.json else _warn,
                       overrides=_parameter_overrides(args.param))
     result.pop('history')
@@ -125,7 +125,6 @@ def cmd_identify(args):
 
 def _parameter_overrides(items):
     """Return {name: value} of ``-p NAME:=VALUE`` items (values read as YAML, as ROS does)."""
-    import yaml
     out = {}
     for item in items or ():
         name, sep, text = item.partition(':=')
@@ -140,15 +139,15 @@ def _parameter_overrides(items):
 
 def cmd_report(args):
     """Write the paper's figures (PNG) and a metrics table from one or more bags."""
-    from mr_adaptive_control.bag.report import report
     report(args.bags, args.out, warn=_warn)
     return 0
 
 
 def cmd_bags_regenerate(args):
     """Rewrite the shipped example bags (bags/README.md says what they are)."""
-    from mr_adaptive_control.bag import shipped
-    for path in shipped.regenerate(args.out, graph=not args.offline, say=print):
+    # here, not at the top: making the shipped bags runs the node graph (rclpy), as above
+    from mr_adaptive_control import shipped_bags
+    for path in shipped_bags.regenerate(args.out, graph=not args.offline, say=print):
         print(f'bag: {path}')
     return 0
 
@@ -198,10 +197,10 @@ def register(subparsers):
                        ' own (repeatable), e.g. -p identifier.sigma_2:=500')
     ident.set_defaults(func=_guarded(cmd_identify))
 
-    report = subparsers.add_parser('report', help="the paper's figures (PNG) from bags")
-    report.add_argument('bags', nargs='+', help='one or more bags (overlaid)')
-    report.add_argument('--out', required=True, help='directory for the PNG files')
-    report.set_defaults(func=_guarded(cmd_report))
+    report_cmd = subparsers.add_parser('report', help="the paper's figures (PNG) from bags")
+    report_cmd.add_argument('bags', nargs='+', help='one or more bags (overlaid)')
+    report_cmd.add_argument('--out', required=True, help='directory for the PNG files')
+    report_cmd.set_defaults(func=_guarded(cmd_report))
 
     bags = subparsers.add_parser('bags', help='the shipped example bags')
     bags_sub = bags.add_subparsers(dest='bags_command', required=True)

@@ -19,6 +19,8 @@ import numpy as np
 
 from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.reader import BagError, open_bag
+from mr_adaptive_control.core.ground_motion import GroundMotion
+from mr_adaptive_control.core.validation import ConfigError
 
 GROUND_TOPIC = '/ground/acceleration'
 _ACCEL = 'geometry_msgs/msg/AccelStamped'
@@ -34,8 +36,6 @@ def is_bag_path(text):
 
 def ground_motion_from_bag(path, topic=GROUND_TOPIC, warn=None):
     """Return the GroundMotion recorded on ``topic`` (AccelStamped, x axis) of bag ``path``."""
-    from mr_adaptive_control.core.ground_motion import GroundMotion
-    from mr_adaptive_control.core.validation import ConfigError
     bag = open_bag(path, warn=warn)
     info = bag.topics.get(topic)
     if info is None:
@@ -68,7 +68,6 @@ def ground_motion_from_bag(path, topic=GROUND_TOPIC, warn=None):
 
 def record_from_bag(path):
     """Return :func:`ground_motion_from_bag` of ``path``, raising ConfigError (the plant's)."""
-    from mr_adaptive_control.core.validation import ConfigError
     try:
         return ground_motion_from_bag(path)
     except BagError as exc:

@@ -17,10 +17,12 @@ from array import array
 import struct
 import zlib
 
+import lz4.frame
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, MessageIndex,
                           Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+import zstandard
 
 MAGIC = b'\x89MCAP0\r\n'
 _MESSAGE = struct.Struct('<BQHIQQ')
@@ -30,10 +32,8 @@ _MESSAGE_OVERHEAD = _MESSAGE.size - 9
 def _compressor(name):
     """Return ``(name, function)`` of a chunk compression."""
     if name == 'zstd':
-        import zstandard
         return 'zstd', zstandard.ZstdCompressor(level=1).compress
     if name == 'lz4':
-        import lz4.frame
         return 'lz4', lz4.frame.compress
     return '', bytes
 

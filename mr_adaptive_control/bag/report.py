@@ -29,6 +29,10 @@ import numpy as np
 from mr_adaptive_control.bag.identify import run_parameters
 from mr_adaptive_control.bag.reader import open_bag
 from mr_adaptive_control.bag.series import aligned, read_series
+from mr_adaptive_control.core.dampers import make_damper
+from mr_adaptive_control.core.metrics import h1_frf
+from mr_adaptive_control.core.runner import run as run_offline
+from mr_adaptive_control.core.structure import ShearBuilding
 
 ESTIMATE = '/damper/estimate'
 ACCELERATION = '/structure/acceleration'
@@ -103,7 +107,6 @@ def _plot_columns(plt, runs, topic, names, ylabel, title, truth=None):
 def _truth(runs):
     """Return {theta_i: true value} if a bag says its plant was the paper's model."""
     if any(r.parameters.get('damper.model') == 'seed' for r in runs):
-        from mr_adaptive_control.core.dampers import make_damper
         return {f'theta_{i + 1}': v for i, v in enumerate(make_damper('seed').theta)}
     return None
 
@@ -112,8 +115,9 @@ def _uncontrolled(run):
     """Return the uncontrolled structure's RunResult under this bag's recorded excitation."""
     if not run.parameters or GROUND not in run.series:
         return None
+    # here, not at the top: the strategy table still reads its parameter rows from the nodes
+    # (rclpy); at the top it would make the whole report need rclpy
     from mr_adaptive_control import strategies
-    from mr_adaptive_control.core.runner import run as run_offline
     ground = run.series[GROUND]
     dt = float(np.median(np.diff(ground.ns))) / 1e9
     known = strategies.default_values()
@@ -146,8 +150,6 @@ def _hysteresis(plt, runs, title):
 
 
 def _frequency_response(plt, runs, title):
-    from mr_adaptive_control.core.metrics import h1_frf
-    from mr_adaptive_control.core.structure import ShearBuilding
     n = len(runs[0].series[ACCELERATION].names)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     reference = _uncontrolled(runs[0])
@@ -293,6 +295,8 @@ def _metrics_table(rows):
 
 def report(paths, out, warn=None, say=print):
     """Write the figures and metrics of the bags ``paths`` into ``out``; return the PNG paths."""
+    # here, not at the top: matplotlib takes about a second to import, and only the figures
+    # need it (the module's other functions are used without it)
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt

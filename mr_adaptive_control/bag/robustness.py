@@ -20,6 +20,7 @@ import os
 import numpy as np
 
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.bag.offline import write_run_bag
 from mr_adaptive_control.bag.reader import BagError, open_bag
 
 #: Topics a robustness bag records.
@@ -109,7 +110,6 @@ def table_from_bags(directory):
 
 def record_run(result, values, strategy, out_dir, record, variant, index):
     """Write one sweep run as a robustness bag in ``out_dir``; return its path."""
-    from mr_adaptive_control.bag.offline import write_run_bag
     name = f'{index:03d}-{strategy}'
     return write_run_bag(result, values, strategy, out_dir, name=name, topics=TOPICS,
                          custom_data={RECORD_KEY: record, VARIANT_KEY: variant})

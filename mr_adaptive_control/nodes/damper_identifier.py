@@ -19,13 +19,9 @@ import math
 
 from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 from mr_adaptive_control.nodes import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
-
-
-def _fields():
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
-    return list(ESTIMATE_FIELDS)
 
 
 class DamperIdentifierNode(SampleNode):
@@ -36,7 +32,7 @@ class DamperIdentifierNode(SampleNode):
     def __init__(self, name='damper_identifier', **kwargs):
         self.TABLE = builders.identifier_table()
         super().__init__(name, **kwargs)
-        self.fields = _fields()
+        self.fields = list(ESTIMATE_FIELDS)
         self.pub = self.publisher_for(T.DAMPER_ESTIMATE)
         self._encoder = cdr.JointStateEncoder(self.fields)
         self._nan = [math.nan] * len(self.fields)

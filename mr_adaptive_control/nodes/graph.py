@@ -21,13 +21,19 @@ import rclpy
 from rclpy.node import Node
 
 from mr_adaptive_control.nodes.common import check_params_files, run_nodes
+from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
+from mr_adaptive_control.nodes.damper_identifier import DamperIdentifierNode
+from mr_adaptive_control.nodes.inverse_controller import InverseControllerNode
+from mr_adaptive_control.nodes.lqg_controller import LQGControllerNode
+from mr_adaptive_control.nodes.plant import PlantNode
+from mr_adaptive_control.nodes.reference_controller import ReferenceControllerNode
 
+#: The nodes ``graph`` (and the harness) can build, by the name of their executable.
+NODE_CLASSES = {'plant': PlantNode, 'damper_identifier': DamperIdentifierNode,
+                'inverse_controller': InverseControllerNode,
+                'reference_controller': ReferenceControllerNode,
+                'lqg_controller': LQGControllerNode, 'constant_voltage': ConstantVoltageNode}
 DEFAULT_NODES = ['plant', 'damper_identifier', 'reference_controller', 'inverse_controller']
-
-
-def _classes():
-    from mr_adaptive_control.harness import _node_classes
-    return _node_classes()
 
 
 def _chosen_nodes(args):
@@ -57,11 +63,10 @@ def main(args=None):
     except Exception as exc:  # noqa: B902 - bad arguments: one line
         print(f'graph: invalid configuration: {exc}'.splitlines()[0], file=sys.stderr)
         raise SystemExit(2)
-    classes = _classes()
-    unknown = [n for n in names if n not in classes]
+    unknown = [n for n in names if n not in NODE_CLASSES]
     if unknown or not names:
         print(f'graph: invalid configuration: nodes must be a non-empty list of '
-              f'{", ".join(sorted(classes))}, got {names!r}', file=sys.stderr)
+              f'{", ".join(sorted(NODE_CLASSES))}, got {names!r}', file=sys.stderr)
         raise SystemExit(2)
-    raise SystemExit(run_nodes([lambda n=n: classes[n]() for n in names], args=args,
+    raise SystemExit(run_nodes([lambda n=n: NODE_CLASSES[n]() for n in names], args=args,
                                prog='graph'))

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.core.identifier import DamperEstimate
 from mr_adaptive_control.nodes import builders
 from mr_adaptive_control.nodes.common import main_for, SampleNode
 
@@ -33,7 +34,6 @@ class InverseControllerNode(SampleNode):
     def __init__(self, name='inverse_controller', **kwargs):
         self.TABLE = builders.inverse_table()
         super().__init__(name, **kwargs)
-        from mr_adaptive_control.core.identifier import DamperEstimate
         self._estimate_cls = DamperEstimate
         self._estimate_size = len(T.ESTIMATE_NAMES())
 

@@ -34,6 +34,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mr_adaptive_control import __version__
@@ -43,6 +44,7 @@ from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
 from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes import intra, process
+from mr_adaptive_control.nodes.common import make_executor
 
 DEFAULT_QUEUE_DEPTH = 0
 #: Seconds between chunk closes at most (plus a quarter for the timer): SIGKILL loses < 1 s.
@@ -328,8 +330,6 @@ def record(out, topics=None, duration=None, custom_data=None, args=None, compres
 
     This is ``mrac record``: it runs its own rclpy context. Raises RecorderError.
     """
-    from rclpy.parameter import Parameter
-    from mr_adaptive_control.nodes.common import make_executor
     context = rclpy.Context()
     rclpy.init(args=args, context=context,
                signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
@@ -374,7 +374,6 @@ def _drain(executor, drain_time=0.3):
 
 def main(args=None):
     """Run the recorder as a process; exit 0 on SIGINT/SIGTERM, 2 on a bad configuration."""
-    from mr_adaptive_control.nodes.common import make_executor
     args = sys.argv if args is None else args
     previous = process.install()
     node = None

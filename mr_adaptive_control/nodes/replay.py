@@ -31,11 +31,14 @@ import rclpy
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
+from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.nodes import process
+from mr_adaptive_control.nodes.common import make_executor
 from mr_adaptive_control.nodes.recorder import declare_number, message_class, RecorderError
 
 REPLAY_DEPTH = 1000
@@ -76,8 +79,6 @@ class _Pacer:
     """Lockstep replay: wait for a consumer's output stamped t before the sample after t."""
 
     def __init__(self, node, topic, timeout, warn):
-        from mr_adaptive_control import topics as contract
-        from mr_adaptive_control.nodes.common import make_executor
         known = {t.name: t for t in contract.CONTRACT}.get(topic)
         if known is None:
             raise ReplayError(f'pace_topic {topic} is not a topic of the contract')
@@ -162,7 +163,6 @@ class Player:
                               ' of an installed type)')
         self.clock_pub = None
         if clock:
-            from rosgraph_msgs.msg import Clock
             self.clock_pub = node.create_publisher(
                 Clock, remap.get(CLOCK_TOPIC, CLOCK_TOPIC), QoSProfile(depth=10))
         self.counts = {self.output[n]: 0 for n in self.publishers}
@@ -177,7 +177,6 @@ class Player:
 
     def _publish_clock(self, stamp_ns):
         """Publish ``/clock`` = ``stamp_ns``."""
-        from rosgraph_msgs.msg import Clock
         msg = Clock()
         msg.clock.sec, msg.clock.nanosec = divmod(int(stamp_ns), 1_000_000_000)
         self.clock_pub.publish(msg)

@@ -1,5 +1,5 @@
 """
-The example bags shipped in ``bags/``: how they are made and how to check them.
+The example bags shipped in ``bags/``: how they are made (``make bags``) and how to check them.
 
 Design note: ``regenerate(out)`` (``mrac bags regenerate``) writes three bags:
 
@@ -24,13 +24,28 @@ and the command to rerun when the numerics changed. ``/diagnostics`` (published 
 wall-clock period) and ``/clock`` (publishing period) are not compared.
 """
 
+import json
 import os
 import shutil
 import tempfile
 
 import numpy as np
+import rclpy
+from rclpy.parameter import Parameter
 
-from mr_adaptive_control.bag.series import peak_scaled_difference, SAME_RESULT
+from mr_adaptive_control import __version__, harness, strategies
+from mr_adaptive_control import topics as contract
+from mr_adaptive_control.bag.offline import _Cdr, STROKE_NAME, VOLTAGE_NAME, write_run_bag
+from mr_adaptive_control.bag.reader import open_bag
+from mr_adaptive_control.bag.series import peak_scaled_difference, read_series, SAME_RESULT
+from mr_adaptive_control.bag.writer import BagWriter
+from mr_adaptive_control.core.dampers import PaperDamper
+from mr_adaptive_control.core.ground_motion import el_centro
+from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
+from mr_adaptive_control.core.signals import Measurement
+from mr_adaptive_control.nodes import builders
+from mr_adaptive_control.nodes.recorder import RecorderNode
+from mr_adaptive_control.scenario import run_scenario
 
 #: The scenario of the closed-loop bags (keys as the ROS parameters).
 EL_CENTRO = {'excitation': 'el-centro', 'excitation.time_scale': 5.0, 'excitation.delay': 1.0,
@@ -49,7 +64,7 @@ _SKIP = ('/diagnostics', '/clock')
 
 def default_dir():
     """Return ``bags/`` of the repository this module is in, else ``./bags``."""
-    repo = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     if os.path.isfile(os.path.join(repo, 'package.xml')) and os.path.isdir(
             os.path.join(repo, 'bags')):
         return os.path.join(repo, 'bags')
@@ -65,21 +80,13 @@ def _replace(source, target):
 
 def closed_loop_bag(strategy, work, name, graph=True):
     """Record the El Centro run of ``strategy`` as bag ``work/name``; return its path."""
-    from mr_adaptive_control import strategies
     values = strategies.scenario_values(strategy, **EL_CENTRO)
     values['duration'] = SECONDS
     path = os.path.join(work, name)
     if not graph:
-        from mr_adaptive_control.bag.offline import write_run_bag
-        from mr_adaptive_control.scenario import run_scenario
         _, result, _ = run_scenario(strategy, dict(EL_CENTRO), SECONDS)
         return write_run_bag(result, values, strategy, work, name=name,
                              scenario='el-centro-x5')
-    import json
-    import rclpy
-    from rclpy.parameter import Parameter
-    from mr_adaptive_control import harness
-    from mr_adaptive_control.nodes.recorder import RecorderNode
     nodes, node_params = harness.strategy_graph(strategy, values)
     with harness.Graph(nodes, params=values, node_params=node_params, collect=[]) as graph:
         overrides = [Parameter('use_sim_time', value=True),
@@ -101,7 +108,6 @@ def closed_loop_bag(strategy, work, name, graph=True):
 
 def section_3c_inputs(dt=1e-3, seconds=SECTION_3C_SECONDS):
     """Return (t, stroke rate, voltage) of the section III.C experiment."""
-    from mr_adaptive_control.core.ground_motion import el_centro
     record = el_centro()
     t = np.arange(0.0, seconds, dt)
     velocity = np.interp(t, record.time[1:], np.cumsum(record.acceleration[1:]) * record.dt)
@@ -113,14 +119,6 @@ def section_3c_inputs(dt=1e-3, seconds=SECTION_3C_SECONDS):
 
 def section_3c_bag(out, name=SECTION_3C, dt=1e-3, seconds=SECTION_3C_SECONDS, substeps=10):
     """Write the section III.C identification experiment as a bag; return its path."""
-    import json
-    from mr_adaptive_control import __version__
-    from mr_adaptive_control import topics as contract
-    from mr_adaptive_control.bag.offline import _Cdr, STROKE_NAME, VOLTAGE_NAME
-    from mr_adaptive_control.bag.writer import BagWriter
-    from mr_adaptive_control.core.dampers import PaperDamper
-    from mr_adaptive_control.core.signals import Measurement
-    from mr_adaptive_control.nodes import builders
     t, velocity, voltage = section_3c_inputs(dt, seconds)
     values = {row.name: row.default for row in builders.identifier_table()}
     values.update({'rate_hz': 1.0 / dt, 'damper.model': 'seed'})
@@ -158,16 +156,10 @@ def section_3c_bag(out, name=SECTION_3C, dt=1e-3, seconds=SECTION_3C_SECONDS, su
             writer.write('/damper/voltage', cdr.joint_state(ns, [VOLTAGE_NAME], [voltage[k]]),
                          ns)
             writer.write('/damper/estimate', cdr.joint_state(
-                ns, list(estimate_fields()), estimate.as_vector()), ns)
+                ns, list(ESTIMATE_FIELDS), estimate.as_vector()), ns)
             z = damper.advance(z, velocity[k], velocity[k + 1], voltage[k], dt, substeps)
             stroke += 0.5 * (velocity[k] + velocity[k + 1]) * dt
     return writer.path
-
-
-def estimate_fields():
-    """Return the /damper/estimate names."""
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
-    return ESTIMATE_FIELDS
 
 
 def regenerate(out=None, graph=True, say=None):
@@ -196,8 +188,6 @@ def regenerate(out=None, graph=True, say=None):
 
 def _decoded(path):
     """Return {topic: Series} of every compared topic of a bag."""
-    from mr_adaptive_control.bag.reader import open_bag
-    from mr_adaptive_control.bag.series import read_series
     bag = open_bag(path)
     return read_series(bag, [t for t in bag.topics if t not in _SKIP])
 
