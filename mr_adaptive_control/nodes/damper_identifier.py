@@ -17,15 +17,12 @@ only to the sensor topics the identifier reads: ``/structure/state`` (stroke rat
 
 import math
 
+from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
+from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode
-
-
-def _fields():
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
-    return list(ESTIMATE_FIELDS)
 
 
 class DamperIdentifierNode(SampleNode):
@@ -36,9 +33,9 @@ class DamperIdentifierNode(SampleNode):
 
     def __init__(self, name='damper_identifier', **kwargs):
         super().__init__(name, **kwargs)
-        self.fields = _fields()
+        self.fields = list(ESTIMATE_FIELDS)
         self.pub = self.publisher_for(T.DAMPER_ESTIMATE)
-        self._encoder = T.JointStateEncoder(self.fields)
+        self._encoder = cdr.JointStateEncoder(self.fields)
         self._nan = [math.nan] * len(self.fields)
 
     def build(self, values):

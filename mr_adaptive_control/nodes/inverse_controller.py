@@ -17,6 +17,7 @@ import numpy as np
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
+from mr_adaptive_control.core.identifier import DamperEstimate
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode
 
@@ -34,7 +35,6 @@ class InverseControllerNode(SampleNode):
 
     def __init__(self, name='inverse_controller', **kwargs):
         super().__init__(name, **kwargs)
-        from mr_adaptive_control.core.identifier import DamperEstimate
         self._estimate_cls = DamperEstimate
         self._estimate_size = len(T.ESTIMATE_NAMES())
 

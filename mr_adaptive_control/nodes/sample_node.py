@@ -35,7 +35,7 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from mr_adaptive_control import params
+from mr_adaptive_control import cdr, params
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.jit import carry_state
 from mr_adaptive_control.nodes import intra, parameters
@@ -138,7 +138,7 @@ class SampleNode(Node):
             T.PLANT_RUNNING.qos)
         self.voltage_pub = None
         self._watch_stale = False
-        self._voltage_encoder = T.JointStateEncoder([T.VOLTAGE_NAME])
+        self._voltage_encoder = cdr.JointStateEncoder([T.VOLTAGE_NAME])
         if self.PUBLISHES_VOLTAGE:
             self.voltage_pub = self.publisher_for(T.VOLTAGE)
             if not self.lockstep:
