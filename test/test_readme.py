@@ -1,5 +1,5 @@
 """
-The README's commands run, its results tables are what mrac prints, it stays a user's README.
+The README's commands run, its tables are what the code says, it stays a user's README.
 
 Which commands: every fenced code block of README.md is a ``bash`` block (other fences, such
 as ```sh, ```console or ```python, are refused, so no command hides in one), and
@@ -23,7 +23,7 @@ README line fails the test, so the lists cannot go stale.
 Inline commands (in backticks in the text) are not run: the subcommands and options of an
 ``mrac ...`` span must be ones ``mrac``'s own parser has, and ``make X`` must name a Makefile
 target. The results tables of ``mrac demo --offline`` are compared cell by cell with what the
-command prints.
+command prints, and the topic table with the contract in ``topics.py``.
 """
 
 import argparse
@@ -322,3 +322,20 @@ def test_readme_results_table_is_what_its_command_prints(caption, args, tmp_path
     assert set(readme) == set(measured.keys())
     for name, cells in readme.items():
         assert cells == measured[name][:len(cells)], name
+
+
+def _plain(cell):
+    """Return a table cell as text: no code backticks, 'a | b' spelt 'a or b' as in markdown."""
+    return cell.replace('`', '').replace(' | ', ' or ')
+
+
+def test_readme_topic_table_is_the_contract():
+    from mr_adaptive_control import topics
+    with open(README) as handle:
+        lines = handle.read().splitlines()
+    at = lines.index('| topic | type | publisher | content |')
+    readme = [[_plain(cell) for cell in [name] + cells]
+              for name, cells in _table_rows(lines[at + 2:]).items()]
+    contract = [[_plain(text) for text in (topic.name, topic.type, topic.publisher, topic.content)]
+                for topic in topics.CONTRACT]
+    assert readme == contract
