@@ -39,10 +39,11 @@ from mr_adaptive_control.cli import build_parser
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 README = os.path.join(REPO, 'README.md')
-#: Placeholders in SHORTER's lines: the repository, the venv running pytest, the scratch dir.
+#: The venv running pytest: the scratch directory's ``.venv`` and make's ``VENV``.
 VENV = sys.prefix
 
-#: README line -> the line run instead (same command, shorter).
+#: README line -> the line run instead (same command, shorter). ``{repo}``, ``{venv}`` and
+#: ``{scratch}`` stand for the repository, :data:`VENV` and the scratch directory.
 SHORTER = {
     'make demo': "make -C {repo} demo VENV={venv} ARGS='--duration 2 --out {scratch}/out/demo'",
     'mrac record runs/live-adaptive --duration 16 &':
