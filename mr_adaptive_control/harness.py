@@ -16,9 +16,10 @@ other in one process, in any order, with nothing leaked), spins them in one exec
         res = graph.result()             # RunResult aligned like core.runner.run's
         state = graph.topic('/structure/state')   # TopicData: k, t, position, velocity
 
-:func:`simulate_graph` runs one strategy of the paper's comparison through the graph with
-the offline runner's parameter values and returns the offline runner's metrics (``mrac
-simulate --graph``, ``mrac demo``); :func:`run_graph` also gives the histories and counters.
+:func:`run_graph` runs one strategy of the paper's comparison through the graph with the
+offline runner's parameter values and gives the histories, counters and the offline runner's
+metrics (``mrac simulate --graph``, ``mrac demo``); :func:`simulate_graph` returns only the
+metrics.
 
 ``Graph(..., lockstep=False)`` runs in real time: :meth:`Graph.run` then spins for
 ``duration`` wall seconds (or until the plant's ``duration`` is done).

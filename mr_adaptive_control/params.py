@@ -271,8 +271,9 @@ PARAMETERS = _rows(
           1e-12, 1e15, change='next_run'),
     Param('identifier.known_s0a0', 600.0, '1/m', 'sigma_0 a_0 taken as known (0: estimated, '
           "the paper's literal law)", 0.0, 1e12, change='next_run'),
-    Param('identifier.voltage_lag', 0.0, 's', 'first-order lag of the damper behind the '
-          'applied voltage in the regressor (0: none)', 0.0, 1e3, change='next_run'),
+    Param('identifier.voltage_lag', 0.0, '1/s', 'rate of a first-order filter on the measured '
+          'voltage before the regressor, for a coil current that lags the command (0: off)',
+          0.0, 1e6, change='next_run'),
     Param('identifier.sigma_a_max', 1.5e6, 'N/m', 'upper bound of sigma_a_hat = theta_1 '
           '(projection; about 10 x the nominal 1.3e5)', 1e-12, 1e15, change='live'),
     Param('identifier.sigma_0_max', 6.0e6, 'N/(m V)', 'upper bound of sigma_0_hat = theta_2 '

@@ -19,7 +19,8 @@ from mr_adaptive_control.core.metrics import convergence_time
 from mr_adaptive_control.core.runner import run
 from mr_adaptive_control.core.validation import ConfigError
 
-#: Defaults of the paper's El Centro scenario (README: why x5 and why the delay).
+#: Defaults of the paper's El Centro scenario (why x5 and why the delay:
+#: doc/2026-12-21-paper-and-implementation.md).
 DEFAULT_TIME_SCALE = 5.0
 DEFAULT_CONTROL_START = 1.0
 #: The paper's El Centro scenario as parameter values: the record played 5x faster after 1 s of

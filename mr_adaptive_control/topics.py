@@ -142,7 +142,8 @@ PLANT_RUNNING = Topic(
 DIAGNOSTICS = Topic(
     '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS, 'every node',
     'OK / WARN / ERROR per node with the reason (stale, malformed, non-finite or implausible'
-    ' input, fail-safe active, new run, idle after the end of a run)')
+    ' input, fail-safe active, new run, idle after the end of a run, real time not kept by'
+    ' the plant)')
 CLOCK = Topic(
     '/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'plant (lockstep)',
     'simulated time for use_sim_time nodes')

@@ -100,6 +100,10 @@ def table_from_bags(directory):
             raise BagError(f'{path}: no uncontrolled ({REFERENCE}) bag for record {key[0]!r}, '
                            f'variant {key[1]!r}')
         acc_ref, drift_ref = runs[(key, REFERENCE)][1][:2]
+        if not (np.all(np.asarray(acc_ref) > 0.0) and drift_ref > 0.0):
+            raise BagError(f'{runs[(key, REFERENCE)][0]}: the uncontrolled structure did not '
+                           f'move (peak acceleration or drift 0), so no ratio exists: does the '
+                           f'run end before the record {key[0]!r} starts?')
         rows.append({'record': key[0], 'variant': key[1], 'strategy': strategy,
                      'peak_accel_ratio': (acc / acc_ref).tolist(),
                      'peak_drift_ratio': drift / drift_ref,

@@ -6,6 +6,8 @@ import subprocess
 import sys
 import time
 
+from ament_index_python.packages import get_package_prefix
+
 PACKAGE = 'mr_adaptive_control'
 #: The directory holding the package (the repository root when run from the source tree).
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -25,10 +27,21 @@ def child_env(priority=None):
 
 
 def install_prefix():
-    """Return install/mr_adaptive_control if ``make build`` produced it, else None."""
-    prefix = os.path.join(ROOT, 'install', PACKAGE)
-    exe = os.path.join(prefix, 'lib', PACKAGE, 'inverse_controller')
-    return prefix if os.access(exe, os.X_OK) else None
+    """
+    Return the install prefix with the package's executables, else None.
+
+    The one the ament index names (``source install/setup.bash``, or the Makefile's
+    environment), else ``install/mr_adaptive_control`` of the source tree (``make build``).
+    """
+    candidates = [os.path.join(ROOT, 'install', PACKAGE)]
+    try:
+        candidates.insert(0, get_package_prefix(PACKAGE))
+    except (LookupError, ValueError):
+        pass
+    for prefix in candidates:
+        if os.access(os.path.join(prefix, 'lib', PACKAGE, 'inverse_controller'), os.X_OK):
+            return prefix
+    return None
 
 
 def installed_env(prefix, priority=None):
