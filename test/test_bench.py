@@ -1,6 +1,7 @@
 """The benchmark's own arithmetic: host steal and the real-time table (no timing here)."""
 
 import math
+import os
 
 from mr_adaptive_control.benchmarks import graph, host, real_time, tables
 
@@ -104,3 +105,13 @@ def test_series_runs_its_rows_in_a_rotated_order():
     kinds = ['floor', 'graph', 'graph, best_effort']
     assert [graph.rotated(kinds, i) for i in range(4)] == [
         kinds, kinds[1:] + kinds[:1], kinds[2:] + kinds[:2], kinds]
+
+
+def test_the_install_is_found_through_the_ament_index_away_from_the_source_tree(monkeypatch,
+                                                                               tmp_path):
+    """An installed ``mrac bench`` (not next to install/) still finds the executables."""
+    from mr_adaptive_control.benchmarks import children
+    monkeypatch.setattr(children, 'ROOT', str(tmp_path))              # no install/ there
+    found = children.install_prefix()
+    assert found is not None and os.access(
+        os.path.join(found, 'lib', children.PACKAGE, 'inverse_controller'), os.X_OK), found

@@ -82,3 +82,12 @@ def test_a_used_directory_and_a_missing_reference_are_one_line_errors(sweep, tmp
     assert cli.main(['robustness', '--from-bags', str(partial), '--out', str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'no uncontrolled' in err
+
+
+def test_a_run_that_ends_before_the_record_is_one_line_not_a_traceback(tmp_path, capsys):
+    """1 s of the El Centro scenario is its quiet start: no uncontrolled peak to divide by."""
+    code = cli.main(['robustness', '--duration', '0.5', '--out', str(tmp_path),
+                     '--strategies', 'passive-on'])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert 'did not move' in err and 'Traceback' not in err
