@@ -119,8 +119,8 @@ def build_identifier(values, dt):
 def build_reference(values, dt):
     """Return the core AdaptiveReferenceController."""
     with named('reference'):
-        return warmed_up(AdaptiveReferenceController(dt, **params.prefixed(values,
-                                                                              'reference')))
+        keywords = params.prefixed(values, 'reference')
+        return warmed_up(AdaptiveReferenceController(dt, **keywords))
 
 
 def build_inverse(values):

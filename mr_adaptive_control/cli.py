@@ -3,8 +3,8 @@
 
 Subcommands: ``simulate`` (one scenario offline, or through the node graph with ``--graph``),
 ``frf`` (frequency responses), ``demo`` (the El Centro comparison table), ``bench``
-(simulated seconds per wall second and per-update costs), ``params`` (the parameter schema). Errors print one line on stderr
-and exit with code 2.
+(simulated seconds per wall second and per-update costs), ``params`` (the parameter schema).
+Errors print one line on stderr and exit with code 2.
 """
 
 import argparse

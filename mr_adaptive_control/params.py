@@ -35,14 +35,14 @@ DAMPER_MODELS = ('none', 'seed', 'bouc-wen', 'spencer')
 RECORDS = ('el-centro', 'kanai-tajimi', 'chirp')
 
 
-# -- validators: each raises ConfigError naming the parameter; its docstring is the rule ------
+# -- validators: each raises ConfigError naming the parameter; ``rule`` says it in words -----
 def one_of(*choices):
     """Return a validator accepting only ``choices``."""
     def check(name, value):
         if value not in choices:
             raise ConfigError(f'{name} must be one of {", ".join(map(str, choices))}, '
                               f'got {value!r}')
-    check.__doc__ = f'one of {", ".join(map(str, choices))}'
+    check.rule = f'one of {", ".join(map(str, choices))}'
     return check
 
 
@@ -54,23 +54,29 @@ def length(n, positive=False):
             raise ConfigError(f'{name} must be {n} finite numbers, got {value!r}')
         if positive and min(value) <= 0.0:
             raise ConfigError(f'{name} must be {n} numbers > 0, got {value!r}')
-    check.__doc__ = f'{n} finite numbers' + (', each > 0' if positive else '')
+    check.rule = f'{n} finite numbers' + (', each > 0' if positive else '')
     return check
 
 
 def floors(name, value):
-    """A non-empty list of distinct 1-based floor numbers."""
+    """Refuse anything but a non-empty list of distinct 1-based floor numbers."""
     if not value or len(set(value)) != len(value) or min(value) < 1:
         raise ConfigError(f'{name} must be a non-empty list of distinct floors >= 1, '
                           f'got {value!r}')
 
 
+floors.rule = 'distinct floors >= 1, at least one'
+
+
 def whole_nanoseconds(name, value):
-    """1e9 / value must be a whole number of nanoseconds."""
+    """Refuse a rate whose sample period is not a whole number of nanoseconds."""
     period_ns = 1e9 / value
     if abs(period_ns - round(period_ns)) > 1e-6:
         raise ConfigError(f'{name} must give a whole number of nanoseconds per sample '
                           f'(1e9/{name}), got {value!r}')
+
+
+whole_nanoseconds.rule = '1e9 / value a whole number of nanoseconds'
 
 
 def below(limit):
@@ -78,12 +84,12 @@ def below(limit):
     def check(name, value):
         if not value < limit:
             raise ConfigError(f'{name} must be < {limit}, got {value!r}')
-    check.__doc__ = f'< {limit}'
+    check.rule = f'< {limit}'
     return check
 
 
 def record(name, value):
-    """el-centro, kanai-tajimi, chirp, none, an existing .at2/.csv file or a bag."""
+    """Refuse anything but a built-in record, none, an existing record file or a bag."""
     if value in ('none', '') or value in RECORDS or os.path.isfile(value):
         return
     # here, not at the top: the bag package loads rosbags, which only a bag path needs
@@ -92,6 +98,9 @@ def record(name, value):
         return
     raise ConfigError(f'{name} must be {", ".join(RECORDS)}, none, an existing .at2/.csv '
                       f'file or a bag, got {value!r}')
+
+
+record.rule = 'el-centro, kanai-tajimi, chirp, none, an existing .at2/.csv file or a bag'
 
 
 # -- rows ------------------------------------------------------------------------------------
@@ -103,7 +112,7 @@ class Param:
     ``default`` fixes the ROS type (float, int, bool, str or a homogeneous list of them);
     ``low``/``high`` (both or neither) become the ROS range ``ros2 param describe`` shows;
     ``check(name, value)`` raises ConfigError for a rule a range cannot express, and its
-    docstring's first line names the rule; ``change`` is one of :data:`CHANGE`.
+    ``rule`` attribute says it in words; ``change`` is one of :data:`CHANGE`.
     """
 
     name: str
@@ -117,15 +126,13 @@ class Param:
 
     @property
     def read_only(self):
-        """True when the node must restart for a change (``ros2 param set`` refuses it)."""
+        """Return whether the node must restart for a change (``ros2 param set`` refuses it)."""
         return self.change == 'restart'
 
     @property
     def rule(self):
-        """The validator's rule in words ('' without one)."""
-        if self.check is None or not self.check.__doc__:
-            return ''
-        return self.check.__doc__.strip().splitlines()[0]
+        """Return the validator's rule in words ('' without one)."""
+        return getattr(self.check, 'rule', '')
 
     def coerce(self, value):
         """Return ``value`` in this row's type where that loses nothing (YAML's 2 for 2.0)."""
@@ -318,8 +325,8 @@ PARAMETERS = _rows(
     # -- the inverse voltage controller (14)
     Param('inverse.delta', 10.0, 'N/V', 'dead band delta of (14) (the unit of beta)',
           1e-12, 1e12, change='live'),
-    Param('inverse.observer_gain', 0.0, 'm/(N s)', "observer gain L of (9), the "
-          "identifier's", 0.0, 1e3, change='live'),
+    Param('inverse.observer_gain', 0.0, 'm/(N s)', "observer gain L of (9), the identifier's",
+          0.0, 1e3, change='live'),
     # -- the LQG baseline
     Param('lqg.acc_weight', 1.0, '(m/s^2)^-2', 'weight of the absolute floor accelerations',
           1e-12, 1e12, change='live'),

@@ -18,7 +18,6 @@ from mr_adaptive_control.bag.samples import write_synthetic_bag
 from mr_adaptive_control.scenario import EL_CENTRO
 
 
-
 def _mrac(capsys, *argv):
     """Run ``mrac argv``; return (exit code, stdout, stderr)."""
     code = cli.main([str(a) for a in argv])

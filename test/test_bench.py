@@ -107,8 +107,8 @@ def test_series_runs_its_rows_in_a_rotated_order():
         kinds, kinds[1:] + kinds[:1], kinds[2:] + kinds[:2], kinds]
 
 
-def test_the_install_is_found_through_the_ament_index_away_from_the_source_tree(monkeypatch,
-                                                                               tmp_path):
+def test_the_install_is_found_through_the_ament_index_away_from_the_source_tree(
+        monkeypatch, tmp_path):
     """An installed ``mrac bench`` (not next to install/) still finds the executables."""
     from mr_adaptive_control.benchmarks import children
     monkeypatch.setattr(children, 'ROOT', str(tmp_path))              # no install/ there

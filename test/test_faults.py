@@ -8,7 +8,6 @@ from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.scenario import EL_CENTRO, run_scenario
 
 
-
 def test_link_delays_by_whole_samples_and_holds_before_the_first_arrival():
     """A command sent at sample k acts at k + delay; before that the initial value holds."""
     link = VoltageLink(delay=2)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from mr_adaptive_control import builders
 from mr_adaptive_control.core import runner
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.harness import Graph, live_threads
-from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.diagnostics import ERROR, OK
 
 FIELDS = ('x', 'xd', 'abs_acc', 'ground_acc', 'force', 'voltage', 'stroke', 'stroke_rate')

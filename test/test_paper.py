@@ -18,7 +18,6 @@ from mr_adaptive_control.scenario import EL_CENTRO, run_scenario
 from mr_adaptive_control.shipped_bags import section_3c_inputs
 
 
-
 @pytest.fixture(scope='module')
 def el_centro_runs():
     """Uncontrolled, passive-on, LQG + inverse and fully adaptive on El Centro x5."""

@@ -1,6 +1,8 @@
 """
-The parameter schema (``params.py``): one row per parameter, the nodes' descriptors and live
-sets built from it, the core's defaults equal to the rows', and the generated tables in sync.
+The parameter schema (``params.py``) and what is built from it.
+
+One row per parameter, the nodes' descriptors and live sets built from it, the core's
+defaults equal to the rows', and the generated tables in sync.
 """
 
 import inspect
@@ -115,7 +117,7 @@ def test_every_node_descriptor_carries_unit_range_and_read_only():
 # -- the schema on a running node: what ros2 param set does ----------------------------------
 @pytest.fixture
 def identifier_node():
-    """An identifier node in its own context that has learned from 300 samples."""
+    """Yield an identifier node in its own context that has learned from 300 samples."""
     import rclpy
     from mr_adaptive_control.nodes.damper_identifier import DamperIdentifierNode
     context = rclpy.Context()
@@ -183,8 +185,8 @@ def test_a_next_run_change_waits_for_the_next_run(identifier_node):
     ('identifier.sigma_1_max', 5.0, 'identifier.sigma_1_max must be > sigma_1_min'),
     ('identifier.theta_0', [1.0], 'identifier.theta_0 must be 5 finite numbers'),
 ])
-def test_a_refused_set_names_the_ros_parameter_and_changes_nothing(identifier_node, name,
-                                                                    value, reason):
+def test_a_refused_set_names_the_ros_parameter_and_changes_nothing(
+        identifier_node, name, value, reason):
     node = identifier_node
     before = node.get_parameter(name).value
     core = node.core

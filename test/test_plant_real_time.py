@@ -14,11 +14,10 @@ import pytest
 import rclpy
 from rclpy.parameter import Parameter
 
-from mr_adaptive_control.nodes.diagnostics import OK, WARN
-
-from mr_adaptive_control.nodes.runner import make_executor
 from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
+from mr_adaptive_control.nodes.diagnostics import OK, WARN
 from mr_adaptive_control.nodes.plant import PlantNode
+from mr_adaptive_control.nodes.runner import make_executor
 
 pytestmark = pytest.mark.ros
 

@@ -190,7 +190,8 @@ def recorder_throughput(prefix, directory, stage_s, rates=RECORDER_RATES, priori
 
 def bag_bytes(directory, simulated):
     """Record a 1 kHz adaptive lockstep run into a bag; return its bytes per simulated s."""
-    run = run_graph('adaptive', dict(EL_CENTRO), duration=simulated, bag_dir=os.path.join(directory, 'bag_bytes'))
+    run = run_graph('adaptive', dict(EL_CENTRO), duration=simulated,
+                    bag_dir=os.path.join(directory, 'bag_bytes'))
     files = 0
     for root, _, names in os.walk(run.bag):
         files += sum(os.path.getsize(os.path.join(root, name)) for name in names)

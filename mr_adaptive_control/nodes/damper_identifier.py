@@ -17,9 +17,8 @@ only to the sensor topics the identifier reads: ``/structure/state`` (stroke rat
 
 import math
 
-from mr_adaptive_control import cdr
+from mr_adaptive_control import builders, cdr
 from mr_adaptive_control import topics as T
-from mr_adaptive_control import builders
 from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode

@@ -15,8 +15,8 @@ import math
 
 import numpy as np
 
-from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
+from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.identifier import DamperEstimate
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode

@@ -10,11 +10,11 @@ nodes and one parameter, not of code. Telemetry goes to ``/lqg_controller/state`
 ``/damper/force`` only (what the Kalman filter and the clipped-optimal law read).
 """
 
+from mr_adaptive_control import builders
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.jit import carry_state
-from mr_adaptive_control import builders
-from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.reference_controller import ReferenceControllerNode
+from mr_adaptive_control.nodes.runner import main_for
 
 
 class LQGControllerNode(ReferenceControllerNode):

@@ -55,7 +55,6 @@ from mr_adaptive_control.nodes.diagnostics import Diagnostics, ERROR, OK, WARN
 from mr_adaptive_control.nodes.runner import main_for
 
 
-
 class PlantNode(Node):
     """ROS shell of :class:`mr_adaptive_control.core.plant.Plant`; see the module docstring."""
 

@@ -11,9 +11,8 @@ reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``.
 
 import math
 
-from mr_adaptive_control import cdr
+from mr_adaptive_control import builders, cdr
 from mr_adaptive_control import topics as T
-from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode
 

@@ -38,8 +38,8 @@ from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.nodes import process
-from mr_adaptive_control.nodes.runner import make_executor
 from mr_adaptive_control.nodes.recorder import declare_number, message_class, RecorderError
+from mr_adaptive_control.nodes.runner import make_executor
 
 REPLAY_DEPTH = 1000
 CLOCK_TOPIC = '/clock'

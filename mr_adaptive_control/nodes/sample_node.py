@@ -69,11 +69,11 @@ class SampleNode(Node):
     """
     Base of the sample-driven controller nodes.
 
-    Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`), ``SENSORS`` (the plant's sensor topics
-    their algorithm reads; default all five), ``SECONDARY`` (contract topics besides the
-    plant's sensors), implement ``build(values)`` (returns the core objects, raising
-    ConfigError) and ``compute(k, meas, parts, held)``; set ``PUBLISHES_VOLTAGE`` to get the
-    voltage fail-safe and watchdog.
+    Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`),
+    ``SENSORS`` (the plant's sensor topics their algorithm reads; default all five),
+    ``SECONDARY`` (contract topics besides the plant's sensors), implement ``build(values)``
+    (returns the core objects, raising ConfigError) and ``compute(k, meas, parts, held)``;
+    set ``PUBLISHES_VOLTAGE`` to get the voltage fail-safe and watchdog.
 
     Runs: a new run (see :class:`SampleAssembler`) rebuilds the core objects from the current
     parameters; when the plant announces the end of its run on ``/plant/running``, the node
