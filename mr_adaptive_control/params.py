@@ -16,6 +16,7 @@ ROS parameter by :func:`ros_error`. The rows' defaults are the core constructors
 """
 
 from dataclasses import dataclass
+import json
 import math
 import os
 
@@ -164,6 +165,41 @@ class Param:
         if self.check is not None:
             self.check(self.name, value)
         return value
+
+
+def node_names(name, value):
+    """Refuse an empty list or a name that is not a node of this package."""
+    unknown = [n for n in value if n not in NODES or n in TOOL_NODES]
+    if not value or unknown:
+        raise ConfigError(f'{name} must be a non-empty list of '
+                          f'{", ".join(n for n in NODES if n not in TOOL_NODES)}, got {value!r}')
+
+
+node_names.rule = 'a non-empty list of the graph nodes'
+
+
+def json_object(name, value):
+    """Refuse text that is not a JSON object."""
+    try:
+        ok = isinstance(json.loads(value), dict)
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ConfigError(f'{name} must be a JSON object, got {value!r}')
+
+
+json_object.rule = 'a JSON object'
+
+
+def remaps(name, value):
+    """Refuse an entry that is not FROM:=TO (empty entries are ignored)."""
+    for item in value:
+        source, sep, target = item.partition(':=')
+        if item and (not sep or not source or not target):
+            raise ConfigError(f'{name}: bad entry {item!r} (expected FROM:=TO)')
+
+
+remaps.rule = 'FROM:=TO entries'
 
 
 def _is_int(value):
@@ -348,6 +384,42 @@ PARAMETERS = _rows(
     # -- the constant-voltage node
     Param('voltage', 0.0, 'V', 'the constant voltage (passive-off 0, passive-on v_max)',
           0.0, 1000.0, change='live'),
+    # -- the graph executable (nodes composed in one process)
+    Param('nodes', ['plant', 'damper_identifier', 'reference_controller',
+                    'inverse_controller'], '', 'the nodes the graph process composes',
+          check=node_names),
+    # -- the recorder (mrac record) and the replay
+    Param('out', '', '', 'bag directory to write (empty: <scenario>-<UTC time>)'),
+    Param('topics', [''], '', "topics to record or replay ('': every contract topic, or "
+          'every topic of the bag)'),
+    Param('compression', 'zstd', '', 'MCAP chunk compression',
+          check=one_of('zstd', 'lz4', 'none')),
+    Param('max_bag_size', 0, 'bytes', 'split the bag into files of at most this size (0: one '
+          'file)', 0, 2 ** 62),
+    Param('max_bag_duration', 0.0, 's', 'split the bag into files of at most this log-time '
+          'span (0: one file)', 0.0, 1e9),
+    Param('flush_interval', 0.5, 's', 'a chunk is written to the file at least this often '
+          '(wall or log time): what a crash can lose', 1e-3, 3600.0),
+    Param('queue_depth', 0, 'messages', 'subscription queue of each recorded topic: 0 keeps '
+          'all (nothing dropped while the writer is busy), > 0 keeps the last this many',
+          0, 1000000),
+    Param('scenario', 'record', '', "the bag's scenario name (custom data, and the default "
+          'bag name)'),
+    Param('run_parameters', '{}', '', "the run's parameters as JSON (custom data; mrac "
+          'identify reads the identifier ones)', check=json_object),
+    Param('bag', '', '', 'the bag (directory or .mcap) to replay; required'),
+    Param('rate', 1.0, '', 'replay speed factor', 1e-6, 1e6),
+    Param('start', 0.0, 's', "replay from this far into the bag's log time", 0.0, 1e9),
+    Param('remap', [''], '', 'FROM:=TO topic renames of the replay', check=remaps),
+    Param('loop', False, '', 'replay again from the start when the bag ends'),
+    Param('clock', False, '', 'publish /clock from the bag log time (for use_sim_time nodes)'),
+    Param('clock_hz', 100.0, 'Hz', 'rate of the replayed /clock', 1e-3, 1e6),
+    Param('wait_for_subscribers', 0.0, 's', 'wait this long for subscribers before the first '
+          'message', 0.0, 3600.0),
+    Param('pace_topic', '', '', 'lockstep replay: wait for this contract topic\'s message '
+          "stamped t before sending the sample after t ('': paced by the clock)"),
+    Param('pace_timeout', 2.0, 's', 'with pace_topic: wall time to wait for an answer before '
+          'going on (counted)', 1e-3, 3600.0),
 )
 
 _EVERY_NODE = ('rate_hz', 'lockstep', 'timeout_periods', 'fail_safe_voltage',
@@ -376,7 +448,15 @@ NODES = {
     + _prefixed('inverse'),
     'lqg_controller': _SAMPLE_NODE + _STRUCTURE + _prefixed('lqg') + ('voltage_law',),
     'constant_voltage': _SAMPLE_NODE + ('voltage', 'v_max'),
+    'graph': ('nodes',),
+    'recorder': ('out', 'topics', 'compression', 'max_bag_size', 'max_bag_duration',
+                 'flush_interval', 'queue_depth', 'scenario', 'run_parameters',
+                 'sample_reliability'),
+    'replay': ('bag', 'rate', 'start', 'topics', 'remap', 'loop', 'clock', 'clock_hz',
+               'wait_for_subscribers', 'pace_topic', 'pace_timeout'),
 }
+#: Nodes of the tools (not composed by the graph executable).
+TOOL_NODES = ('graph', 'recorder', 'replay')
 
 
 def rows(node):
@@ -446,7 +526,8 @@ def range_text(row):
 
 
 def markdown_table(names):
-    """Return the Markdown table of ``names``: parameter, nodes, default, unit, range, change."""
+    """Return the Markdown table of ``names``: parameter, default, unit, range, change, nodes."""
+    control = [node for node in NODES if node not in TOOL_NODES]
     used_by = {}
     for node, declared in NODES.items():
         for name in declared:
@@ -455,18 +536,19 @@ def markdown_table(names):
              '|---|---|---|---|---|---|---|']
     for name in names:
         row = PARAMETERS[name]
-        nodes = ', '.join(used_by.get(name, ())) if len(used_by.get(name, ())) < len(
-            NODES) else 'all'
-        default = row.default if not isinstance(row.default, bool) else str(
-            row.default).lower()
+        nodes = used_by[name]
+        if set(control) <= set(nodes):
+            nodes = ['all'] + [node for node in nodes if node in TOOL_NODES]
+        default = str(row.default).lower() if isinstance(row.default, bool) else row.default
         lines.append(f'| `{name}` | `{default}` | {row.unit} | {range_text(row)} | '
-                     f'{row.change} | {nodes} | {row.description} |')
+                     f'{row.change} | {", ".join(nodes)} | {row.description} |')
     return '\n'.join(lines)
 
 
 #: The README's table: what a scenario sets (the algorithm's own rows are in doc/).
 README_TABLE = _EVERY_NODE + ('max_stamp_jump',) + _STRUCTURE + _PLANT_ONLY + (
-    'voltage_law', 'voltage')
-#: doc/parameters.md's table: the algorithms' rows.
+    'voltage_law', 'voltage', 'nodes')
+#: doc/parameters.md's table: the algorithms' rows, then the recorder's and the replay's.
 ALGORITHM_TABLE = (_prefixed('identifier') + _prefixed('reference') + _prefixed('inverse')
-                   + _prefixed('lqg'))
+                   + _prefixed('lqg') + tuple(name for name in dict.fromkeys(
+                       NODES['recorder'] + NODES['replay']) if name != 'sample_reliability'))

@@ -20,6 +20,8 @@ import sys
 import rclpy
 from rclpy.node import Node
 
+from mr_adaptive_control import params
+from mr_adaptive_control.nodes import parameters
 from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
 from mr_adaptive_control.nodes.damper_identifier import DamperIdentifierNode
 from mr_adaptive_control.nodes.inverse_controller import InverseControllerNode
@@ -33,7 +35,6 @@ NODE_CLASSES = {'plant': PlantNode, 'damper_identifier': DamperIdentifierNode,
                 'inverse_controller': InverseControllerNode,
                 'reference_controller': ReferenceControllerNode,
                 'lqg_controller': LQGControllerNode, 'constant_voltage': ConstantVoltageNode}
-DEFAULT_NODES = ['plant', 'damper_identifier', 'reference_controller', 'inverse_controller']
 
 
 def _chosen_nodes(args):
@@ -44,7 +45,7 @@ def _chosen_nodes(args):
     try:
         probe = Node('graph', context=context, start_parameter_services=False,
                      enable_rosout=False)
-        names = list(probe.declare_parameter('nodes', DEFAULT_NODES).value)
+        names = parameters.declare(probe, params.NODES['graph'])['nodes']
         probe.destroy_node()
     finally:
         rclpy.shutdown(context=context)
@@ -62,11 +63,6 @@ def main(args=None):
         names = _chosen_nodes(args)
     except Exception as exc:  # noqa: B902 - bad arguments: one line
         print(f'graph: invalid configuration: {exc}'.splitlines()[0], file=sys.stderr)
-        raise SystemExit(2)
-    unknown = [n for n in names if n not in NODE_CLASSES]
-    if unknown or not names:
-        print(f'graph: invalid configuration: nodes must be a non-empty list of '
-              f'{", ".join(sorted(NODE_CLASSES))}, got {names!r}', file=sys.stderr)
         raise SystemExit(2)
     raise SystemExit(run_nodes([lambda n=n: NODE_CLASSES[n]() for n in names], args=args,
                                prog='graph'))

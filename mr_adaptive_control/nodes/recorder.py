@@ -29,7 +29,6 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -37,18 +36,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from mr_adaptive_control import __version__
+from mr_adaptive_control import __version__, params
 from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
 from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.core.validation import ConfigError
-from mr_adaptive_control.nodes import intra, process
+from mr_adaptive_control.nodes import intra, parameters, process
 from mr_adaptive_control.nodes.runner import make_executor
 
-DEFAULT_QUEUE_DEPTH = 0
-#: Seconds between chunk closes at most (plus a quarter for the timer): SIGKILL loses < 1 s.
-DEFAULT_FLUSH_INTERVAL = 0.5
 
 
 class RecorderError(RuntimeError):
@@ -75,15 +71,6 @@ def _contract_topic(name):
         if topic.name == name:
             return topic
     return None
-
-
-def declare_number(node, name, default):
-    """Declare a float parameter that also takes an integer (``rate:=2``); return its value."""
-    value = node.declare_parameter(name, float(default),
-                                   ParameterDescriptor(dynamic_typing=True)).value
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RecorderError(f'parameter {name} must be a number, got {value!r}')
-    return float(value)
 
 
 def _relative(topic):
@@ -192,36 +179,26 @@ class RecorderNode(Node):
         ``stop()`` true ends the wait for topics outside the contract to appear.
         """
         super().__init__(node_name, **kwargs)
-        declare = self.declare_parameter
-        p_out = declare('out', '').value
-        p_topics = declare('topics', ['']).value
-        compression = declare('compression', 'zstd').value
-        max_size = declare('max_bag_size', 0).value
-        max_duration = declare_number(self, 'max_bag_duration', 0.0)
-        flush_interval = declare_number(self, 'flush_interval', DEFAULT_FLUSH_INTERVAL)
-        depth = declare('queue_depth', DEFAULT_QUEUE_DEPTH).value
-        scenario = declare('scenario', 'record').value
-        params_json = declare('run_parameters', '{}').value
-        self._reliability = declare('sample_reliability', 'reliable').value
         try:
-            contract.check_reliability(self._reliability)
+            values = parameters.declare(self, params.NODES['recorder'])
         except ConfigError as exc:
             raise RecorderError(str(exc)) from None
+        p_out, p_topics = values['out'], values['topics']
+        depth, scenario = values['queue_depth'], values['scenario']
+        self._reliability = values['sample_reliability']
         self.writer = None
         out = out or p_out or default_bag_name(scenario)
         names = list(topics) if topics else [t for t in p_topics if t]
         data = {'mr_adaptive_control.version': __version__, 'scenario': scenario,
-                'run_parameters': params_json}
+                'run_parameters': values['run_parameters']}
         data.update({str(k): v if isinstance(v, str) else json.dumps(v)
                      for k, v in (custom_data or {}).items()})
-        if flush_interval <= 0 or depth < 0 or max_size < 0 or max_duration < 0:
-            raise RecorderError('flush_interval must be > 0, queue_depth >= 0,'
-                                ' max_bag_size and max_bag_duration >= 0')
         selected = self._select(names, stop or (lambda: False))
         try:
-            self.writer = BagWriter(out, compression=compression, flush_interval=flush_interval,
-                                    custom_data=data, max_bytes=max_size,
-                                    max_duration=max_duration)
+            self.writer = BagWriter(out, compression=values['compression'],
+                                    flush_interval=values['flush_interval'], custom_data=data,
+                                    max_bytes=values['max_bag_size'],
+                                    max_duration=values['max_bag_duration'])
         except (BagWriteError, OSError) as exc:
             raise RecorderError(str(exc)) from None
         self.path = self.writer.path
@@ -238,7 +215,7 @@ class RecorderNode(Node):
             self.writer.close()                 # a finalised bag, never a half-written one
             raise
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._flush_timer = self.create_timer(flush_interval / 4, self._tick, clock=steady)
+        self._flush_timer = self.create_timer(values['flush_interval'] / 4, self._tick, clock=steady)
         self.get_logger().info(f'recording {len(selected)} topics to {self.path}')
 
     def _select(self, names, stop):

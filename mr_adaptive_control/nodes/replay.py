@@ -33,12 +33,13 @@ from rclpy.exceptions import ParameterException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from mr_adaptive_control import params
 from mr_adaptive_control import topics as contract
 from mr_adaptive_control.bag import msgdefs
 from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.cdr import header_stamp_ns
-from mr_adaptive_control.nodes import process
-from mr_adaptive_control.nodes.recorder import declare_number, message_class, RecorderError
+from mr_adaptive_control.nodes import parameters, process
+from mr_adaptive_control.nodes.recorder import message_class, RecorderError
 from mr_adaptive_control.nodes.runner import make_executor
 
 REPLAY_DEPTH = 1000
@@ -318,19 +319,15 @@ def main(args=None):
             print(f'replay: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
             return 2
         node = rclpy.create_node('replay')
-        declare = node.declare_parameter
-        bag = declare('bag', '').value
-        if not bag:
+        values = parameters.declare(node, params.NODES['replay'])
+        if not values['bag']:
             raise ReplayError('parameter bag (the bag to replay) is required')
         player = Player(
-            node, bag, rate=declare_number(node, 'rate', 1.0),
-            start=declare_number(node, 'start', 0.0),
-            topics=[t for t in declare('topics', ['']).value if t] or None,
-            remap=parse_remaps(declare('remap', ['']).value), loop=declare('loop', False).value,
-            clock=declare('clock', False).value, clock_hz=declare_number(node, 'clock_hz', 100.0),
-            wait_for_subscribers=declare_number(node, 'wait_for_subscribers', 0.0),
-            pace_topic=declare('pace_topic', '').value or None,
-            pace_timeout=declare_number(node, 'pace_timeout', 2.0),
+            node, values['bag'], rate=values['rate'], start=values['start'],
+            topics=[t for t in values['topics'] if t] or None,
+            remap=parse_remaps(values['remap']), loop=values['loop'], clock=values['clock'],
+            clock_hz=values['clock_hz'], wait_for_subscribers=values['wait_for_subscribers'],
+            pace_topic=values['pace_topic'] or None, pace_timeout=values['pace_timeout'],
             warn=lambda text: print(f'replay: warning: {text}', file=sys.stderr))
         process.quiet(on_stop=player.stop)
         counts = player.run()
