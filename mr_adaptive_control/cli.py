@@ -16,17 +16,20 @@ import sys
 
 import numpy as np
 
-from mr_adaptive_control import params
+from mr_adaptive_control import params, strategies
+from mr_adaptive_control.bag import commands as bag_commands
+from mr_adaptive_control.core import metrics as met
+from mr_adaptive_control.core.reference import prior_box, structure_theta
+from mr_adaptive_control.core.structure import PAPER_DAMPING, PAPER_MASSES, PAPER_STIFFNESS
+from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
 from mr_adaptive_control.scenario import noise_levels, run_scenario
+from mr_adaptive_control.strategies import STRATEGIES
 
 
 def _scenario_overrides(args):
     """Map the simulate options onto parameter values (keys as the ROS parameters)."""
-    from mr_adaptive_control.core.reference import prior_box, structure_theta
-    from mr_adaptive_control.core.structure import PAPER_DAMPING, PAPER_MASSES
-    from mr_adaptive_control.core.structure import PAPER_STIFFNESS, ShearBuilding
     factor = 1.0 + args.structure_error
     if factor <= 0.0:
         raise ConfigError(f'--structure-error must be > -1, got {args.structure_error}')
@@ -76,11 +79,11 @@ def cmd_simulate(args):
     overrides = _scenario_overrides(args)
     bag_dir = None if args.no_bag else args.bag
     if args.graph:
+        # here, not at the top: only the graph needs rclpy and the nodes
         from mr_adaptive_control import harness
         run = harness.run_graph(args.controller, overrides, args.duration, bag_dir=bag_dir)
         result, metrics, bag = run.result, run.metrics, run.bag
     else:
-        from mr_adaptive_control import strategies
         plant, result, metrics = run_scenario(args.controller, overrides, args.duration)
         bag = None
         if bag_dir:
@@ -126,7 +129,6 @@ def format_table(rows):
 
 def comparison(overrides, duration=None, strategies=None):
     """Run every strategy of the comparison offline; return [(name, metrics)]."""
-    from mr_adaptive_control.strategies import STRATEGIES
     rows = []
     for name in strategies or STRATEGIES:
         _, _, metrics = run_scenario(name, overrides, duration)
@@ -143,9 +145,10 @@ def cmd_demo(args):
         rows = comparison(overrides, args.duration)
         where = 'offline runner'
     else:
+        # here, not at the top: only the graph needs rclpy and the nodes
         from mr_adaptive_control import harness
         rows = []
-        for name in _strategies():
+        for name in STRATEGIES:
             run = harness.run_graph(name, overrides, args.duration, bag_dir=out)
             rows.append((name, run.metrics))
             bags.append(run.bag)
@@ -163,15 +166,9 @@ def cmd_demo(args):
     return 0
 
 
-def _strategies():
-    from mr_adaptive_control.strategies import STRATEGIES
-    return STRATEGIES
-
 
 def cmd_frf(args):
     """Print analytic FRFs of the bare structure and empirical H1 FRFs of controlled runs."""
-    from mr_adaptive_control.core import metrics as met
-    from mr_adaptive_control.core.structure import ShearBuilding
     building = ShearBuilding()
     freqs, _ = building.modal()
     print('bare structure: modes ' + ', '.join(f'{f:.2f} Hz' for f in freqs))
@@ -245,7 +242,7 @@ def cmd_robustness(args):
     :mod:`mr_adaptive_control.bag.robustness`); ``--from-bags DIR`` skips the runs and
     tabulates the bags already in DIR.
     """
-    from mr_adaptive_control import strategies as strategy_mod
+    # here, not at the top: writing robustness bags takes the contract (rclpy)
     from mr_adaptive_control.bag import robustness
     bag_dir = args.from_bags or os.path.join(args.out, 'bags')
     if not args.from_bags:
@@ -266,7 +263,7 @@ def cmd_robustness(args):
                     setattr(opts, key, value)
                 overrides = _scenario_overrides(opts)
                 for strategy in ['none'] + list(args.strategies):
-                    values = strategy_mod.scenario_values(strategy, **overrides)
+                    values = strategies.scenario_values(strategy, **overrides)
                     _, result, _ = run_scenario(strategy, overrides, args.duration)
                     robustness.record_run(result, values, strategy, bag_dir, record, variant,
                                           index)
@@ -375,9 +372,7 @@ def build_parser():
     parser = _Parser(prog='mrac', description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest='command', required=True)
     sim = sub.add_parser('simulate', help='run one scenario')
-    sim.add_argument('--controller', default='adaptive',
-                     choices=('none', 'passive-off', 'passive-on', 'lqg', 'clipped-optimal',
-                              'adaptive'))
+    sim.add_argument('--controller', default='adaptive', choices=STRATEGIES)
     _add_scenario_options(sim)
     sim.add_argument('--graph', action='store_true', help='run through the ROS 2 node graph')
     sim.add_argument('--out', help='directory for histories.npz and metrics.json')
@@ -429,7 +424,6 @@ def build_parser():
     table.add_argument('--write', action='store_true', help='rewrite the generated tables of '
                        'README.md and doc/parameters.md in the current directory')
     table.set_defaults(func=cmd_params)
-    from mr_adaptive_control.bag import commands as bag_commands
     bag_commands.register(sub)
     return parser
 

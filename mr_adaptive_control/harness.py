@@ -70,17 +70,6 @@ PACKAGE = 'mr_adaptive_control'
 #: Node names the harness (and the ``graph`` executable) can build.
 NODES = tuple(NODE_CLASSES)
 
-#: Node sets of the paper's strategies.
-STRATEGIES = {
-    'uncontrolled': ['plant', 'constant_voltage'],
-    'passive-off': ['plant', 'constant_voltage'],
-    'passive-on': ['plant', 'constant_voltage'],
-    'lqg': ['plant', 'lqg_controller', 'damper_identifier', 'inverse_controller'],
-    'clipped-optimal': ['plant', 'lqg_controller'],
-    'adaptive': ['plant', 'damper_identifier', 'reference_controller', 'inverse_controller'],
-}
-
-
 @dataclass
 class TopicData:
     """
@@ -392,11 +381,6 @@ class Graph:
 
 
 # -- one scenario through the graph ---------------------------------------------------------
-#: :data:`mr_adaptive_control.strategies.STRATEGIES` name -> key of :data:`STRATEGIES`.
-GRAPH_OF_STRATEGY = {'none': 'uncontrolled', 'passive-off': 'passive-off',
-                     'passive-on': 'passive-on', 'lqg': 'lqg',
-                     'clipped-optimal': 'clipped-optimal', 'adaptive': 'adaptive'}
-
 #: Topics :func:`run_graph` collects: what RunResult and the metrics need (collecting the
 #: rest would only slow the graph down).
 _RUN_TOPICS = tuple(t.name for t in T.MEASUREMENT_TOPICS) + (
@@ -427,26 +411,6 @@ class GraphRun:
     values: dict
 
 
-def strategy_graph(strategy, values):
-    """
-    Return (node names, per-node overrides) running ``strategy`` with ``values``.
-
-    ``strategy`` is a name of :data:`mr_adaptive_control.strategies.STRATEGIES` (or of
-    :data:`STRATEGIES`); 'none' is the uncontrolled structure (the values' damper model is
-    'none'), the passive ones a constant-voltage node at 0 V or ``v_max``.
-    """
-    key = GRAPH_OF_STRATEGY.get(strategy, strategy)
-    if key not in STRATEGIES:
-        raise ValueError(f'unknown strategy {strategy!r}: expected one of '
-                         f'{", ".join(GRAPH_OF_STRATEGY)}')
-    node_params = {}
-    if key == 'passive-on':
-        node_params['constant_voltage'] = {'voltage': float(values['v_max'])}
-    elif key in ('uncontrolled', 'passive-off'):
-        node_params['constant_voltage'] = {'voltage': 0.0}
-    return list(STRATEGIES[key]), node_params
-
-
 def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     """
     Run one strategy through the node graph in lockstep; return a :class:`GraphRun`.
@@ -466,7 +430,7 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     if not duration > 0.0:
         raise ValueError(f'duration must be > 0, got {duration!r}')
     values['duration'] = float(duration)
-    nodes, node_params = strategy_graph(strategy, values)
+    nodes, node_params = strategies.graph(strategy, values)
     timeout = 60.0 + 30.0 * float(duration) if timeout is None else timeout
     bag = None
     with Graph(nodes, params=values, node_params=node_params, collect=_RUN_TOPICS) as graph:

@@ -83,7 +83,7 @@ def closed_loop_bag(strategy, work, name, graph=True):
         _, result, _ = run_scenario(strategy, dict(EL_CENTRO), SECONDS)
         return write_run_bag(result, values, strategy, work, name=name,
                              scenario='el-centro-x5')
-    nodes, node_params = harness.strategy_graph(strategy, values)
+    nodes, node_params = strategies.graph(strategy, values)
     with harness.Graph(nodes, params=values, node_params=node_params, collect=[]) as graph:
         overrides = [Parameter('use_sim_time', value=True),
                      Parameter('scenario', value='el-centro-x5'),

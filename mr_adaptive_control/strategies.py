@@ -12,8 +12,18 @@ from mr_adaptive_control.core.adaptive import InverseControlLoop
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.core.validation import ConfigError
 
+#: The strategies of the paper's comparison, in the order its table lists them: name -> the
+#: nodes of its graph (:func:`build` makes the same core objects for the offline runner).
+GRAPH_NODES = {
+    'none': ('plant', 'constant_voltage'),                  # the damper model 'none'
+    'passive-off': ('plant', 'constant_voltage'),
+    'passive-on': ('plant', 'constant_voltage'),
+    'lqg': ('plant', 'lqg_controller', 'damper_identifier', 'inverse_controller'),
+    'clipped-optimal': ('plant', 'lqg_controller'),
+    'adaptive': ('plant', 'damper_identifier', 'reference_controller', 'inverse_controller'),
+}
 #: Strategy names, in the order the comparison table lists them.
-STRATEGIES = ('none', 'passive-off', 'passive-on', 'lqg', 'clipped-optimal', 'adaptive')
+STRATEGIES = tuple(GRAPH_NODES)
 
 
 def default_values():
@@ -33,6 +43,23 @@ def scenario_values(strategy, **overrides):
     if strategy == 'clipped-optimal':
         values['voltage_law'] = 'clipped_optimal'
     return values
+
+
+def graph(strategy, values):
+    """
+    Return (node names, per-node overrides) of ``strategy``'s graph with ``values``.
+
+    The passive strategies and the uncontrolled structure are a constant-voltage node at 0 V
+    or ``v_max`` (for 'none' the values' damper model is 'none', :func:`scenario_values`).
+    """
+    if strategy not in GRAPH_NODES:
+        raise ConfigError(f'strategy must be one of {", ".join(STRATEGIES)}, got {strategy!r}')
+    node_params = {}
+    if strategy == 'passive-on':
+        node_params['constant_voltage'] = {'voltage': float(values['v_max'])}
+    elif strategy in ('none', 'passive-off'):
+        node_params['constant_voltage'] = {'voltage': 0.0}
+    return list(GRAPH_NODES[strategy]), node_params
 
 
 def build(strategy, values, dt):

@@ -11,7 +11,8 @@ from sensor_msgs.msg import JointState
 
 from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.harness import Graph, STRATEGIES
+from mr_adaptive_control.harness import Graph
+from mr_adaptive_control.strategies import GRAPH_NODES
 from mr_adaptive_control.nodes import intra
 from mr_adaptive_control.nodes.runner import make_executor
 
@@ -172,7 +173,7 @@ def test_an_endless_chain_yields_to_the_executor(ctx):
 def _graph_run(intra_process):
     params = {'duration': 0.5, 'excitation.time_scale': 5.0, 'control_start': 0.1,
               'intra_process': intra_process}
-    with Graph(STRATEGIES['adaptive'], params=params) as graph:
+    with Graph(GRAPH_NODES['adaptive'], params=params) as graph:
         graph.run(timeout=120.0)
         result = graph.result()
         writes = {name: [p.dds_writes for p in getattr(node, 'pubs', {}).values()

@@ -14,7 +14,8 @@ import pytest
 
 from mr_adaptive_control import strategies
 from mr_adaptive_control.core import runner
-from mr_adaptive_control.harness import Graph, STRATEGIES
+from mr_adaptive_control.harness import Graph
+from mr_adaptive_control.strategies import GRAPH_NODES
 
 DT = 1e-3
 DURATION = 0.8
@@ -48,7 +49,7 @@ def test_lockstep_graph_equals_offline_runner(strategy, bundle):
     """Also with ``sensor_bundle``: the controllers then read /structure/measurement only."""
     node_params = ({'lqg_controller': {'voltage_law': 'clipped_optimal'}}
                    if strategy == 'clipped-optimal' else {})
-    with Graph(STRATEGIES[strategy], params=dict(SCENARIO, sensor_bundle=bundle),
+    with Graph(GRAPH_NODES[strategy], params=dict(SCENARIO, sensor_bundle=bundle),
                node_params=node_params) as graph:
         graph.run(timeout=300.0)
         result = graph.result(telemetry_topics=TELEMETRY)

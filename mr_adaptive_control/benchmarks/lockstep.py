@@ -11,7 +11,8 @@ import time
 
 from mr_adaptive_control.benchmarks import floors
 from mr_adaptive_control.benchmarks.figures import RATE_HZ, SCENARIO
-from mr_adaptive_control.harness import Graph, STRATEGIES
+from mr_adaptive_control.harness import Graph
+from mr_adaptive_control.strategies import GRAPH_NODES
 
 
 def lockstep_speed(strategy, simulated, intra_process=True):
@@ -21,11 +22,11 @@ def lockstep_speed(strategy, simulated, intra_process=True):
     ``intra_process``: the nodes' parameter of that name (False: every hop over DDS).
     """
     node_params = {'constant_voltage': {'voltage': 2.25}} if strategy == 'passive-on' else {}
-    with Graph(STRATEGIES[strategy], params=dict(SCENARIO, duration=0.05),
+    with Graph(GRAPH_NODES[strategy], params=dict(SCENARIO, duration=0.05),
                node_params=node_params, collect=[]) as graph:
         graph.run(timeout=60.0)                     # numba caches, first calls
     params = dict(SCENARIO, duration=simulated, intra_process=intra_process)
-    with Graph(STRATEGIES[strategy], params=params,
+    with Graph(GRAPH_NODES[strategy], params=params,
                node_params=node_params, collect=[]) as graph:
         graph.start()
         gc.collect()

@@ -17,7 +17,8 @@ from mr_adaptive_control.benchmarks import host
 from mr_adaptive_control.benchmarks.children import installed_env
 from mr_adaptive_control.benchmarks.figures import jitter_p99, latency_stats
 from mr_adaptive_control.benchmarks.figures import RATE_HZ, SCENARIO, SETTLE_S
-from mr_adaptive_control.harness import Graph, Processes, STRATEGIES
+from mr_adaptive_control.harness import Graph, Processes
+from mr_adaptive_control.strategies import GRAPH_NODES
 
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 CONTROLLERS = ('damper_identifier', 'reference_controller', 'inverse_controller')
@@ -91,10 +92,10 @@ def _real_time_params(rate, seconds, reliability='reliable', bundle=False):
 
 def real_time_composed(seconds, rate=RATE_HZ):
     """Run the adaptive graph in real time at ``rate`` in this process; return its figures."""
-    with Graph(STRATEGIES['adaptive'], params=dict(SCENARIO, duration=0.05),
+    with Graph(GRAPH_NODES['adaptive'], params=dict(SCENARIO, duration=0.05),
                collect=[]) as graph:
         graph.run(timeout=60.0)                     # numba caches, first calls
-    with Graph(STRATEGIES['adaptive'], params=_real_time_params(rate, seconds), lockstep=False,
+    with Graph(GRAPH_NODES['adaptive'], params=_real_time_params(rate, seconds), lockstep=False,
                collect=[]) as graph:
         graph.start()
         return _measured_window(graph, seconds, rate)
