@@ -166,7 +166,6 @@ def cmd_demo(args):
     return 0
 
 
-
 def cmd_frf(args):
     """Print analytic FRFs of the bare structure and empirical H1 FRFs of controlled runs."""
     building = ShearBuilding()

@@ -70,6 +70,7 @@ PACKAGE = 'mr_adaptive_control'
 #: Node names the harness (and the ``graph`` executable) can build.
 NODES = tuple(NODE_CLASSES)
 
+
 @dataclass
 class TopicData:
     """

@@ -416,7 +416,7 @@ PARAMETERS = _rows(
     Param('clock_hz', 100.0, 'Hz', 'rate of the replayed /clock', 1e-3, 1e6),
     Param('wait_for_subscribers', 0.0, 's', 'wait this long for subscribers before the first '
           'message', 0.0, 3600.0),
-    Param('pace_topic', '', '', 'lockstep replay: wait for this contract topic\'s message '
+    Param('pace_topic', '', '', "lockstep replay: wait for this contract topic's message "
           "stamped t before sending the sample after t ('': paced by the clock)"),
     Param('pace_timeout', 2.0, 's', 'with pace_topic: wall time to wait for an answer before '
           'going on (counted)', 1e-3, 3600.0),

@@ -12,9 +12,9 @@ from sensor_msgs.msg import JointState
 from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.harness import Graph
-from mr_adaptive_control.strategies import GRAPH_NODES
 from mr_adaptive_control.nodes import intra
 from mr_adaptive_control.nodes.runner import make_executor
+from mr_adaptive_control.strategies import GRAPH_NODES
 
 pytestmark = pytest.mark.ros
 

@@ -46,7 +46,6 @@ from mr_adaptive_control.nodes import intra, parameters, process
 from mr_adaptive_control.nodes.runner import make_executor
 
 
-
 class RecorderError(RuntimeError):
     """A recorder configuration that cannot work (unknown topic, bad output)."""
 
@@ -215,7 +214,8 @@ class RecorderNode(Node):
             self.writer.close()                 # a finalised bag, never a half-written one
             raise
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._flush_timer = self.create_timer(values['flush_interval'] / 4, self._tick, clock=steady)
+        self._flush_timer = self.create_timer(values['flush_interval'] / 4, self._tick,
+                                              clock=steady)
         self.get_logger().info(f'recording {len(selected)} topics to {self.path}')
 
     def _select(self, names, stop):
