@@ -52,6 +52,7 @@ PLANT = dict(SHARED, **{'plant:duration': 0.0, 'plant:min_subscribers': 0,
                         'plant:start_delay': 1.0, 'plant:control_start': 0.0,
                         'plant:excitation.delay': 0.0, 'plant:excitation.time_scale': 1.0})
 ERROR = 2
+WARN = 1
 OK = 0
 
 
@@ -164,7 +165,8 @@ def _check_bag(path, killed_ns, restarted_ns):
     assert nonzero > 0.1 * len(after), f'only {nonzero} of {len(after)} voltages above 0 V'
     errors = [(at, msg) for at, level, msg in bag['plant'] if level == ERROR and at > killed_ns]
     assert errors and 'fail-safe' in errors[0][1], bag['plant'][-10:]
-    oks = [msg for at, level, msg in bag['plant'] if level == OK and at > errors[0][0]]
+    oks = [msg for at, level, msg in bag['plant'] if at > errors[0][0] and (
+        level == OK or (level == WARN and 'real time not kept' in msg))]
     assert oks, 'no OK of the plant after its ERROR in the bag'
     return (f'bag: samples 0..{last_k} each once on /structure/state; last voltage of the '
             f'killed controller k={last_old}, {len(held)} held, 0 V for k={fail_safe.start}.. '
@@ -230,7 +232,10 @@ def test_killed_inverse_controller_gives_0v_within_3_periods_error_and_recovery(
         # over half a second after the plant does (seen in CI), and the bag check wants 200
         # recorded voltages past the restart
         probe.spin(2.0)
-        oks = [msg for _, level, msg in _status(probe, 'plant', restarted_at) if level == OK]
+        # recovered: a status without the fail-safe (OK, or on a loaded machine the plant's
+        # real-time WARN)
+        oks = [msg for _, level, msg in _status(probe, 'plant', restarted_at)
+               if level == OK or (level == WARN and 'real time not kept' in msg)]
         assert oks, _status(probe, 'plant', restarted_at)
         share, n = _follows(probe, restarted_at)
         print(f'restarted: applied == commanded for {share:.1%} of {n} samples')

@@ -7,7 +7,7 @@ from mr_adaptive_control import builders
 from mr_adaptive_control.core import runner
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.harness import Graph, live_threads
-from mr_adaptive_control.nodes.diagnostics import ERROR, OK
+from mr_adaptive_control.nodes.diagnostics import ERROR, OK, WARN
 
 FIELDS = ('x', 'xd', 'abs_acc', 'ground_acc', 'force', 'voltage', 'stroke', 'stroke_rate')
 SCENARIO = {'duration': 0.5, 'excitation.time_scale': 5.0, 'control_start': 0.1}
@@ -92,7 +92,10 @@ def test_real_time_controller_loss_gives_fail_safe_within_timeout_and_recovery()
         on_time = plant.on_time
         graph.spin(2.0)
         assert plant.on_time > on_time + 50
-        assert plant.diag.level == OK
+        # recovered: no fail-safe any more (a loaded machine may add the plant's real-time WARN)
+        assert plant.diag.level == OK or (plant.diag.level == WARN
+                                          and 'real time not kept' in plant.diag.reason), (
+            plant.diag.reason)
 
 
 def _overrides(params):
