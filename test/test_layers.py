@@ -40,7 +40,7 @@ LAYERS = {
         'scenario', 'strategies', 'params', 'builders', 'cdr', 'bag', 'bag.*')),
     'contract': (f'{PACKAGE}.topics', f'{PACKAGE}.bag.samples'),
     'nodes': (f'{PACKAGE}.nodes', f'{PACKAGE}.nodes.*'),
-    'harness': (f'{PACKAGE}.harness',),
+    'harness': (f'{PACKAGE}.harness', f'{PACKAGE}.harness.*'),
     'tools': tuple(f'{PACKAGE}.{name}' for name in (
         '__main__', 'cli', 'bag.commands', 'bag.robustness', 'shipped_bags', 'benchmarks',
         'benchmarks.*', 'netns')),
