@@ -190,6 +190,8 @@ PARAMETERS = _rows(
     Param('max_stamp_jump', 0.1, 's', 'a stamp this far (at least timeout_periods samples) '
           'past the last sample is implausible: rejected, counted, WARN; a plant stamp back '
           'within it of 0 starts a new run', 0.0, 3600.0, change='live'),
+    Param('lifecycle.autostart', True, '', 'configure and activate the managed node at start '
+          '(false: it waits in unconfigured for a lifecycle manager or ros2 lifecycle set)'),
     Param('v_max', 2.25, 'V', 'highest damper voltage', 1e-6, 1000.0),
     # -- the nominal structure (plant, LQG)
     Param('structure.masses', list(PAPER_MASSES), 'kg', 'floor masses m_i, nominal',
@@ -232,8 +234,8 @@ PARAMETERS = _rows(
     Param('fault.seed', 0, '', 'seed of the fault injection', 0, 2 ** 31 - 1),
     Param('lockstep_timeout', 2.0, 's', 'lockstep: wall time to wait for the voltage of a '
           'sample before applying the fail-safe (reported)', 1e-3, 3600.0),
-    Param('autostart', True, '', 'start once the voltage publisher and the sensor '
-          'subscribers are matched (the harness starts the plant itself)'),
+    Param('autostart', True, '', 'start the run once active and the voltage publisher and '
+          'the sensor subscribers are matched (the harness starts the plant itself)'),
     Param('start_delay', 0.5, 's', 'wall time to wait after matching before the first '
           'sample, for the rest of the graph to discover', 0.0, 3600.0),
     Param('min_subscribers', 1, '', 'sensor subscribers to wait for before autostart',
@@ -343,7 +345,8 @@ PARAMETERS = _rows(
 )
 
 _EVERY_NODE = ('rate_hz', 'lockstep', 'timeout_periods', 'fail_safe_voltage',
-               'diagnostics_period', 'intra_process', 'sample_reliability', 'sensor_bundle')
+               'diagnostics_period', 'intra_process', 'sample_reliability', 'sensor_bundle',
+               'lifecycle.autostart')
 _SAMPLE_NODE = _EVERY_NODE + ('max_stamp_jump',)
 _STRUCTURE = ('structure.masses', 'structure.damping', 'structure.stiffness',
               'structure.damper_floor', 'v_max')

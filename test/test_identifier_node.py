@@ -70,9 +70,9 @@ def test_glitching_force_and_stroke_rate_are_rejected_reported_and_harmless(cont
     inverse = _node(context, InverseControllerNode)
     try:
         to_inverse = {sub.topic_name: sub.callback for sub in inverse._subs}
-        ident.pub = _Recorder(to_inverse[T.DAMPER_ESTIMATE.name])
+        ident.output(T.DAMPER_ESTIMATE).pub = _Recorder(to_inverse[T.DAMPER_ESTIMATE.name])
         ident.diag.pub = _Recorder()
-        inverse.voltage_pub = _Recorder()
+        voltages = inverse.output(T.VOLTAGE).pub = _Recorder()
         to_ident = {sub.topic_name: sub.callback for sub in ident._subs}
         theta = np.empty((rate.size, 5))
         reasons = {}
@@ -113,7 +113,7 @@ def test_glitching_force_and_stroke_rate_are_rejected_reported_and_harmless(cont
         assert (values['rejected'], values['implausible_force'],
                 values['implausible_stroke_rate']) == ('5', '3', '2')
         decode = T.JointStateDecoder().decode
-        volts = [decode(data)[1][0] for data in inverse.voltage_pub.sent]
+        volts = [decode(data)[1][0] for data in voltages.sent]
         assert len(volts) == rate.size
         assert all(0.0 <= v <= V_MAX for v in volts)
         assert inverse.fail_safe_samples == 0

@@ -251,21 +251,19 @@ def _node_cases():
     from mr_adaptive_control.nodes.lqg_controller import LQGControllerNode
     from mr_adaptive_control.nodes.reference_controller import ReferenceControllerNode
     return {
-        'damper_identifier': (DamperIdentifierNode, {}, _identifier_state, ('pub',)),
-        'reference_controller': (ReferenceControllerNode, {}, _reference_state,
-                                 ('fc_pub', 'state_pub')),
-        'inverse_controller': (InverseControllerNode, {}, _inverse_state, ()),
-        'lqg_controller': (LQGControllerNode, {}, _lqg_state, ('fc_pub', 'state_pub')),
+        'damper_identifier': (DamperIdentifierNode, {}, _identifier_state),
+        'reference_controller': (ReferenceControllerNode, {}, _reference_state),
+        'inverse_controller': (InverseControllerNode, {}, _inverse_state),
+        'lqg_controller': (LQGControllerNode, {}, _lqg_state),
         'clipped_optimal': (LQGControllerNode, {'voltage_law': 'clipped_optimal'},
-                            _lqg_state, ('fc_pub', 'state_pub')),
-        'constant_voltage': (ConstantVoltageNode, {'voltage': 2.0}, lambda core: (), ()),
+                            _lqg_state),
+        'constant_voltage': (ConstantVoltageNode, {'voltage': 2.0}, lambda core: ()),
         'damper_identifier, sensor_bundle': (DamperIdentifierNode, {'sensor_bundle': True},
-                                             _identifier_state, ('pub',)),
+                                             _identifier_state),
         'reference_controller, sensor_bundle': (
-            ReferenceControllerNode, {'sensor_bundle': True}, _reference_state,
-            ('fc_pub', 'state_pub')),
+            ReferenceControllerNode, {'sensor_bundle': True}, _reference_state),
         'inverse_controller, sensor_bundle': (InverseControllerNode, {'sensor_bundle': True},
-                                              _inverse_state, ()),
+                                              _inverse_state),
     }
 
 
@@ -280,7 +278,7 @@ def _drive(node, events, recorders):
     callbacks = {sub.topic_name: sub.callback for sub in node._subs}
     for event in events:
         if event[0] == 'watchdog':
-            if node.voltage_pub is not None and not node.lockstep:
+            if node.voltage_output is not None and not node.lockstep:
                 if node.last_sample_wall is not None:
                     node.last_sample_wall = time.monotonic() - event[1]
                 node._watch()
@@ -304,7 +302,7 @@ def _check_node(node, state_of, recorders):
 @pytest.mark.parametrize('case', NODE_CASES)
 def test_any_input_sequence_keeps_voltage_in_range_and_state_finite(case, lockstep, context):
     """Any message sequence: no exception, voltages in [0, v_max], finite algorithm state."""
-    cls, params, state_of, outputs = _node_cases()[case]
+    cls, params, state_of = _node_cases()[case]
 
     @SETTINGS
     @given(events=EVENTS, seed=st.integers(0, 2 ** 16), good_first=st.integers(0, 4),
@@ -312,11 +310,11 @@ def test_any_input_sequence_keeps_voltage_in_range_and_state_finite(case, lockst
     def run(events, seed, good_first, fail_safe):
         node = _node(context, cls, lockstep=lockstep, fail_safe_voltage=fail_safe, **params)
         try:
-            recorders = {name: _Recorder() for name in outputs}
-            for name, rec in recorders.items():
-                setattr(node, name, rec)
-            if node.voltage_pub is not None:
-                recorders['voltage'] = node.voltage_pub = _Recorder()
+            recorders = {output.topic.name: _Recorder() for output in node.outputs}
+            for output in node.outputs:
+                output.pub = recorders[output.topic.name]
+            if node.voltage_output is not None:
+                recorders['voltage'] = node.voltage_output.pub
             # some plausible samples first, so the bad ones hit a running algorithm
             rng = np.random.default_rng(seed)
             warm = [e for k in range(good_first) for e in _good_sample(k, rng)]

@@ -96,6 +96,26 @@ def voltage_node():
     rclpy.shutdown(context=context)
 
 
+def _record_voltages(node, clock=None):
+    """
+    Replace ``node``'s /damper/voltage publisher by a recorder; return its list of (k, volts).
+
+    With ``clock`` (a callable), each entry starts with ``clock()`` at the publication.
+    """
+    sent = []
+    decode = T.JointStateDecoder().decode
+    index = node.sample_clock.index
+
+    class Recorder:
+        def publish(self, data):
+            ns, position, _ = decode(data)
+            entry = (index(ns), position[0])
+            sent.append(entry if clock is None else (clock(),) + entry)
+
+    node.output(T.VOLTAGE).pub = Recorder()
+    return sent
+
+
 def _feed(node, k, rate=1000.0, ground_acc=0.0):
     """Hand sample k (all zeros but ``ground_acc``) to ``node``'s assembler."""
     import numpy as np
@@ -117,8 +137,7 @@ def test_a_bad_set_is_refused_with_the_rule_and_a_nan_sample_fails_safe(voltage_
     result = node.set_parameters([Parameter('timeout_periods', value=0)])[0]
     assert not result.successful
     assert node.set_parameters([Parameter('voltage', value=1.5)])[0].successful
-    sent = []
-    node.publish_voltage = lambda k, v: sent.append((k, v))
+    sent = _record_voltages(node)
     _feed(node, 0, ground_acc=math.nan)
     assert sent == [(0, 0.0)]
     assert node.diag.level == ERROR and 'non-finite' in node.diag.reason
@@ -167,9 +186,7 @@ def test_real_time_watchdog_speaks_within_two_timeouts_then_every_period_until_a
             executor.spin_once(timeout_sec=0.01)
 
     try:
-        sent = []
-        publish = node.publish_voltage
-        node.publish_voltage = lambda k, v: sent.append((time.monotonic(), k, publish(k, v)))
+        sent = _record_voltages(node, time.monotonic)
         spin(0.2)
         assert sent == []                          # no sample yet: nothing to guard
         slow = node._watchdog.timer_period_ns
@@ -197,7 +214,8 @@ def test_best_effort_applies_to_the_data_topics_only_and_is_refused_in_lockstep(
     node = voltage_node(sample_reliability='best_effort')
     best_effort = ReliabilityPolicy.BEST_EFFORT
     assert all(sub.qos_profile.reliability == best_effort for sub in node._subs)
-    voltage = getattr(node.voltage_pub, 'dds', node.voltage_pub)
+    voltage = node.output(T.VOLTAGE).pub
+    voltage = getattr(voltage, 'dds', voltage)
     assert voltage.qos_profile.reliability == best_effort
     assert node.diag.pub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
     assert not node.set_parameters(
@@ -322,8 +340,7 @@ def test_a_node_rejects_a_future_sample_resets_on_a_new_run_and_idles_after_the_
         voltage_node):
     from mr_adaptive_control.nodes.diagnostics import OK, WARN
     node = voltage_node(voltage=1.0)
-    sent = []
-    node.publish_voltage = lambda k, v: sent.append((k, v))
+    sent = _record_voltages(node)
     published = []
     node.diag.pub.publish = lambda msg: published.append(msg.status[0].message)
     for k in range(150):
@@ -369,8 +386,7 @@ def _malformed(topic):
                                    T.STRUCTURE_ACCELERATION.name])
 def test_a_wrong_length_input_is_refused_and_named(voltage_node, topic):
     node = voltage_node(voltage=1.0)
-    sent = []
-    node.publish_voltage = lambda k, v: sent.append((k, v))
+    sent = _record_voltages(node)
     change, reason = _malformed(topic)
     for name, msg in T.measurement_messages(_zero(0), T.ns_to_stamp(0)).items():
         if name == topic:
@@ -385,8 +401,7 @@ def test_a_wrong_length_estimate_is_refused_and_named(voltage_node):
     from mr_adaptive_control.nodes.inverse_controller import InverseControllerNode
     node = InverseControllerNode(context=voltage_node.context, use_global_arguments=False)
     try:
-        sent = []
-        node.publish_voltage = lambda k, v: sent.append((k, v))
+        sent = _record_voltages(node)
         stamp = T.ns_to_stamp(0)
         node.assembler.add(T.STRUCTURE_STATE.name, T.measurement_messages(
             _zero(0), stamp)[T.STRUCTURE_STATE.name])

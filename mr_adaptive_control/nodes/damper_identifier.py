@@ -5,7 +5,8 @@ Design note. For every plant sample (the five sensor topics of one stamp, assemb
 core ``Measurement``) it calls ``core.identifier.AdaptiveIdentifier.update`` exactly as the
 offline loop does and publishes ``DamperEstimate.as_vector()`` as a JointState named by
 ``ESTIMATE_FIELDS`` (theta_hat_M, physical parameters, z_hat, f_hat, epsilon, trace Gamma),
-stamped t_k. The measurement carries the voltage the plant *applied* over [t_k-1, t_k]
+stamped t_k, while the node is active (a managed node: ``nodes/managed.py``). The measurement
+carries the voltage the plant *applied* over [t_k-1, t_k]
 (``/damper/applied_voltage``), which is what the regressor needs. On a non-finite sample it
 publishes NaNs, so the inverse controller downstream falls to its fail-safe. A finite sample
 beyond the identifier's plausibility gates (``identifier.force_max``, ``stroke_rate_max``,
@@ -19,13 +20,9 @@ import math
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
+from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 from mr_adaptive_control.nodes.runner import main_for
-from mr_adaptive_control.nodes.sample_node import SampleNode
-
-
-def _fields():
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
-    return list(ESTIMATE_FIELDS)
+from mr_adaptive_control.nodes.sample_node import Output, SampleNode
 
 
 class DamperIdentifierNode(SampleNode):
@@ -34,23 +31,21 @@ class DamperIdentifierNode(SampleNode):
     SCHEMA = 'damper_identifier'
     SENSORS = (T.STRUCTURE_STATE, T.DAMPER_FORCE, T.APPLIED_VOLTAGE)
 
-    def __init__(self, name='damper_identifier', **kwargs):
-        super().__init__(name, **kwargs)
-        self.fields = _fields()
-        self.pub = self.publisher_for(T.DAMPER_ESTIMATE)
-        self._encoder = T.JointStateEncoder(self.fields)
-        self._nan = [math.nan] * len(self.fields)
-
     def build(self, values):
         """Return the AdaptiveIdentifier of the parameters."""
         return builders.build_identifier(values, T.SampleClock.from_rate(values['rate_hz']).dt)
 
+    def outputs_of(self, values):
+        """/damper/estimate, named by ``ESTIMATE_FIELDS``; NaNs for an invalid sample."""
+        fields = list(ESTIMATE_FIELDS)
+        return (Output(T.DAMPER_ESTIMATE, T.JointStateEncoder(fields).encode,
+                       [math.nan] * len(fields)),)
+
     def compute(self, k, meas, parts, held):
-        """Identify on sample k and publish the estimate stamped t_k (held if gated)."""
+        """Return the estimate of sample k (held if a plausibility gate rejected it)."""
         core = self.core
         gated = (core.force_gated, core.stroke_rate_gated)
         values = core.update(meas).as_vector().tolist()
-        self.pub.publish(self._encoder.encode(self.sample_clock.ns(k), values))
         if core.force_gated != gated[0]:
             self.sample_warning = (
                 f'implausible damper force {meas.force:.6g} N at sample {k} (identifier.'
@@ -60,7 +55,7 @@ class DamperIdentifierNode(SampleNode):
                 f'implausible stroke rate {meas.stroke_rate:.6g} m/s at sample {k} '
                 f'(identifier.stroke_rate_max {core.stroke_rate_max:g} m/s, stroke_accel_max '
                 f'{core.stroke_accel_max:g} m/s^2): rejected, estimate held')
-        return True
+        return (values,)
 
     def counters(self):
         """Counters reported on /diagnostics, with the identifier's rejected samples."""
@@ -68,10 +63,6 @@ class DamperIdentifierNode(SampleNode):
         return dict(super().counters(), rejected=core.rejected,
                     implausible_force=core.force_gated,
                     implausible_stroke_rate=core.stroke_rate_gated)
-
-    def on_invalid(self, k, parts):
-        """Publish NaNs for sample k (downstream fails safe)."""
-        self.pub.publish(self._encoder.encode(self.sample_clock.ns(k), self._nan))
 
 
 def main(args=None):

@@ -17,11 +17,13 @@ import numpy as np
 
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
+from mr_adaptive_control.core.identifier import DamperEstimate, ESTIMATE_FIELDS
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode
 
 _FC = T.FORCE_COMMAND.name
 _ESTIMATE = T.DAMPER_ESTIMATE.name
+_ESTIMATE_SIZE = len(ESTIMATE_FIELDS)
 
 
 class InverseControllerNode(SampleNode):
@@ -30,33 +32,29 @@ class InverseControllerNode(SampleNode):
     SCHEMA = 'inverse_controller'
     SENSORS = (T.STRUCTURE_STATE,)
     SECONDARY = (T.FORCE_COMMAND, T.DAMPER_ESTIMATE)
-    PUBLISHES_VOLTAGE = True
-
-    def __init__(self, name='inverse_controller', **kwargs):
-        super().__init__(name, **kwargs)
-        from mr_adaptive_control.core.identifier import DamperEstimate
-        self._estimate_cls = DamperEstimate
-        self._estimate_size = len(T.ESTIMATE_NAMES())
 
     def build(self, values):
         """Return the InverseVoltageController of the parameters."""
         return builders.build_inverse(values)
 
+    def outputs_of(self, values):
+        """/damper/voltage."""
+        return (self.make_voltage_output(),)
+
     def compute(self, k, meas, parts, held):
-        """Publish the voltage of sample k stamped t_k (else say what is wrong: fail-safe)."""
+        """Return the voltage of sample k (else say what is wrong: fail-safe)."""
         fc = parts[_FC]
         values = parts[_ESTIMATE][0]
-        if len(values) != self._estimate_size:
+        if len(values) != _ESTIMATE_SIZE:
             return (f'malformed {_ESTIMATE}: {len(values)} positions (wanted '
-                    f'{self._estimate_size})')
+                    f'{_ESTIMATE_SIZE})')
         if not math.isfinite(fc):
             return f'non-finite value in {_FC}'
         if not all(map(math.isfinite, values)):
             return f'non-finite value in {_ESTIMATE}'
-        values = np.array(values, dtype=float)
-        estimate = self._estimate_cls.from_vector(values, self.active['identifier.sigma_2'])
-        self.publish_voltage(k, self.core.update(fc, meas, estimate))
-        return True
+        estimate = DamperEstimate.from_vector(np.array(values, dtype=float),
+                                              self.active_values['identifier.sigma_2'])
+        return (self.core.update(fc, meas, estimate),)
 
 
 def main(args=None):

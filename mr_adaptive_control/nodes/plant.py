@@ -31,7 +31,12 @@ the controllers then read (the five topics are written to DDS only if something 
   (transient local) says 1 stamped t_0 when a run starts and 0 stamped t_N when it has
   ended, so the controllers go idle instead of failing safe for ever; after the end nothing
   is integrated, so no voltage acts (a hardware driver would apply the fail-safe here).
-- Start: with ``autostart`` the plant starts once ``/damper/voltage`` has a publisher and
+- Lifecycle (a managed node: ``nodes/managed.py``): configure builds the core plant, the
+  sample publishers and the voltage subscription; activate starts the sample timer (real time)
+  or the lockstep watch, and the autostart check; deactivate pauses the run (no sample
+  published, no voltage applied; a lockstep run resumes with the voltage that came meanwhile,
+  real time does not count the pause as skipped periods); cleanup drops the run.
+- Start: with ``autostart`` the active plant starts once ``/damper/voltage`` has a publisher and
   ``/structure/state`` (the one sensor topic every controller reads; controllers subscribe only
   to what they use; ``/structure/measurement`` with ``sensor_bundle``) ``min_subscribers``
   subscribers, after ``start_delay`` s; the harness instead calls :meth:`PlantNode.start`
@@ -43,7 +48,6 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.time import Time
 from rclpy.time_source import TimeSource
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -51,27 +55,48 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mr_adaptive_control import builders, params
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import intra, parameters
-from mr_adaptive_control.nodes.diagnostics import Diagnostics, ERROR, OK, WARN
+from mr_adaptive_control.nodes.diagnostics import ERROR, OK, WARN
+from mr_adaptive_control.nodes.managed import ManagedNode
 from mr_adaptive_control.nodes.runner import main_for
 
 
 
-class PlantNode(Node):
+class PlantNode(ManagedNode):
     """ROS shell of :class:`mr_adaptive_control.core.plant.Plant`; see the module docstring."""
 
     def __init__(self, name='plant', **kwargs):
-        super().__init__(name, **kwargs)
-        names = params.NODES['plant']
-        self.params = parameters.declare(self, names)
-        self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
-        self.plant = builders.build_plant(self.params, self.sample_clock.dt)
-        self.parameters = parameters.LiveParameters(self, names, self.params,
+        super().__init__(name, 'plant', **kwargs)
+        self.parameters = parameters.LiveParameters(self, self.param_names, self.params,
                                                     apply=self._apply_live)
+        self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
         self.lockstep = bool(self.params['lockstep'])
         self.timeout_periods = int(self.params['timeout_periods'])
         duration = self.params['duration']
         self.steps = int(math.floor(duration / self.sample_clock.dt + 1e-9)) if duration else 0
-        self.diag = Diagnostics(self, self.params['diagnostics_period'], self.counters)
+        if self.lockstep:
+            # a time source without a node (no /clock subscription): the clock reads what is set
+            source = TimeSource()
+            source.attach_clock(self.get_clock())
+            source.ros_time_is_active = True
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.plant = None
+        self.pubs = {}
+        self._sensor_pubs = ()
+        self._bundle_pub = None
+        self.clock_pub = None
+        self.run_pub = None
+        self.voltage_sub = None
+        self._timer = None
+        self._start_timer = None
+        self.started = False
+        self.finished = False
+        self.finished_and_exit = False
+        self.autostart()
+
+    # lifecycle -----------------------------------------------------------------------------
+    def configure(self):
+        """Build the core plant, the sample publishers and the voltage subscription."""
+        self.plant = builders.build_plant(self.params, self.sample_clock.dt)
         reliability = self.params['sample_reliability']
         # with sensor_bundle the controllers read the bundle only; the five still serve others
         published = T.MEASUREMENT_TOPICS + (
@@ -83,13 +108,8 @@ class PlantNode(Node):
         self._sensor_pubs = tuple(self.pubs[topic.name] for topic in T.MEASUREMENT_TOPICS)
         self._bundle_pub = self.pubs.get(T.STRUCTURE_MEASUREMENT.name)
         self._encoder = T.MeasurementEncoder(self.plant.structure.n)
-        self.clock_pub = None
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, T.CLOCK.name, T.CLOCK.qos)
-            # a time source without a node (no /clock subscription): the clock reads what is set
-            source = TimeSource()
-            source.attach_clock(self.get_clock())
-            source.ros_time_is_active = True
         self.run_pub = self.create_publisher(T.message_class(T.PLANT_RUNNING),
                                              T.node_name_of(T.PLANT_RUNNING),
                                              T.PLANT_RUNNING.qos)
@@ -98,10 +118,8 @@ class PlantNode(Node):
         self.voltage_sub = intra.subscribe(self, T.message_class(T.VOLTAGE),
                                            T.node_name_of(T.VOLTAGE), self._on_voltage,
                                            T.sample_qos(T.VOLTAGE, reliability))
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.started = False
         self.finished = False
-        self.finished_and_exit = False
         self.waiting = False
         # voltage bookkeeping
         self.latest_voltage = None          # (k, value) of the newest stamp received
@@ -118,7 +136,6 @@ class PlantNode(Node):
         self.arrive_wall = np.full(capacity, np.nan)
         self._sent_wall = 0.0
         self._match_since = None
-        self._steady = steady
         # real time kept? ticks since the first one against wall periods since then
         self.skipped_periods = 0
         self.overruns = 0
@@ -128,16 +145,68 @@ class PlantNode(Node):
         self._missed_until = -math.inf
         self._missed_reason = (f'real time not kept at {self.params["rate_hz"]:g} Hz '
                                f'(skipped_periods, overruns)')
+
+    def activate(self):
+        """
+        Start the timers: the sample timer (real time) or the lockstep watch, and autostart.
+
+        A lockstep run paused by deactivate goes on with the voltage that came meanwhile
+        (else the lockstep timeout counts from now); a real-time one does not count the pause
+        as skipped periods.
+        """
+        steady = self._steady
         if self.lockstep:
             self._timer = intra.timer(self, min(0.05, self.params['lockstep_timeout'] / 4),
                                       self._lockstep_watch, steady)
         else:
+            self._first_tick = None
+            self._ticks = 0
             self._timer = self.create_timer(self.sample_clock.dt,
                                             self._timed(intra.delivering(self, self._tick)),
                                             clock=steady)
-        self._start_timer = (intra.timer(self, 0.02, self._try_autostart, steady)
-                             if self.params['autostart'] else None)
-        self.diag.report(OK, 'waiting to start')
+        if self.params['autostart'] and not self.started:
+            self._match_since = None
+            self._start_timer = intra.timer(self, 0.02, self._try_autostart, steady)
+        if not self.started:
+            self.diag.report(OK, 'waiting to start')
+        elif self.finished:
+            self.diag.report(OK, f'finished {self.steps} samples')
+        else:
+            self._resume()
+
+    def _resume(self):
+        self._report_running()
+        if self.lockstep and self.waiting:
+            value = self.received.get(self.plant.k)
+            if value is None:
+                self._sent_wall = time.monotonic()
+            else:
+                self.on_time += 1
+                self._step(value)
+
+    def deactivate(self):
+        """Stop the timers: no sample is published, no voltage applied, until activated."""
+        for timer in (self._timer, self._start_timer):
+            if timer is not None:
+                self.destroy_entity(timer)
+        self._timer = self._start_timer = None
+        where = f': paused at sample {self.plant.k}' if self.started else ''
+        self.diag.report(OK, f'inactive{where}')
+
+    def release(self):
+        """Destroy the timers, publishers, subscription and the core plant."""
+        for entity in [self._timer, self._start_timer, self.voltage_sub, self.clock_pub,
+                       self.run_pub] + list(self.pubs.values()):
+            if entity is not None:
+                self.destroy_entity(entity)
+        self._timer = self._start_timer = self.voltage_sub = None
+        self.clock_pub = self.run_pub = None
+        self.pubs = {}
+        self._sensor_pubs = ()
+        self._bundle_pub = None
+        self.plant = None
+        self.started = False
+        self.finished = False
 
     # parameters ---------------------------------------------------------------------------
     def _apply_live(self, values, prepared):
@@ -145,7 +214,7 @@ class PlantNode(Node):
 
     # start / stop --------------------------------------------------------------------------
     def _try_autostart(self):
-        if self.started:
+        if self.started or not self.active:
             self._start_timer.cancel()
             return
         need = self.params['min_subscribers']
@@ -163,9 +232,12 @@ class PlantNode(Node):
             self.start()
 
     def start(self):
-        """Reset the plant and publish sample 0 (idempotent)."""
+        """Reset the plant and publish sample 0 (idempotent; the node must be active)."""
         if self.started:
             return
+        if not self.active:
+            raise RuntimeError(f'{self.get_name()} is not active: configure and activate it '
+                               'before starting a run')
         self.started = True
         self.plant.reset()
         self.diag.report(OK, 'running')
@@ -233,7 +305,7 @@ class PlantNode(Node):
             self.late += 1
             return
         self.received[k] = value
-        if self.lockstep and self.waiting:
+        if self.lockstep and self.waiting and self.active:
             self.on_time += 1
             self._step(value)
 
@@ -244,7 +316,7 @@ class PlantNode(Node):
         self._publish_sample()
 
     def _lockstep_watch(self):
-        if not (self.started and self.waiting):
+        if not (self.started and self.waiting and self.active):
             return
         if time.monotonic() - self._sent_wall > self.params['lockstep_timeout']:
             self.timeouts += 1
@@ -268,7 +340,7 @@ class PlantNode(Node):
         monotonic = time.monotonic
 
         def timed():
-            if not self.started or self.finished:
+            if not self.started or self.finished or not self.active:
                 return
             begin = monotonic()
             if self._first_tick is None:
@@ -325,18 +397,13 @@ class PlantNode(Node):
         self._publish_sample()
 
     def counters(self):
-        """Counters of the voltage stream (reported on /diagnostics)."""
+        """Counters of the voltage stream (reported on /diagnostics while configured)."""
         return {'k': self.plant.k, 'on_time': self.on_time, 'late': self.late,
                 'held': self.held, 'timeouts': self.timeouts,
                 'fail_safe_samples': self.fail_safe_samples, 'off_grid_or_future': self.future,
                 'rejected_voltages': self.plant.rejected_voltages,
                 'skipped_periods': self.skipped_periods, 'overruns': self.overruns,
                 'longest_tick_ms': round(self.longest_tick * 1e3, 3)}
-
-    def destroy_node(self):
-        """Leave the intra-process registry, then destroy the node."""
-        intra.release(self)
-        return super().destroy_node()
 
     def latencies(self):
         """Return the publish->voltage latency (s) of every sample that got a voltage."""

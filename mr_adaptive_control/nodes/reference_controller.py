@@ -4,9 +4,10 @@ The adaptive reference controller node (18)-(26): fc on /damper/force_command an
 Design note. For every plant sample it calls ``core.reference.AdaptiveReferenceController.
 update`` as the offline loop does, publishes f_c (WrenchStamped, force.x, N) and the
 controller's telemetry (xi_1, theta_S_1..5, force_command) on ``/reference_controller/state``,
-both stamped t_k. On a non-finite sample it publishes f_c = NaN so the inverse controller
-downstream falls to its fail-safe. It subscribes only to the sensor topics the force law
-reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``.
+both stamped t_k, while the node is active (a managed node: ``nodes/managed.py``). On a
+non-finite sample, or a non-finite f_c, it publishes f_c = NaN (and no state) so the inverse
+controller downstream falls to its fail-safe. It subscribes only to the sensor topics the
+force law reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``.
 """
 
 import math
@@ -14,7 +15,23 @@ import math
 from mr_adaptive_control import topics as T
 from mr_adaptive_control import builders
 from mr_adaptive_control.nodes.runner import main_for
-from mr_adaptive_control.nodes.sample_node import SampleNode
+from mr_adaptive_control.nodes.sample_node import Output, SampleNode
+
+
+class TelemetryEncoder:
+    """Encode a core object's telemetry dict as a JointState named by its keys."""
+
+    def __init__(self):
+        self._names = None
+        self._encode = None
+
+    def encode(self, ns, telemetry):
+        """Return the CDR of ``telemetry`` ({name: value}) stamped ``ns``."""
+        names = tuple(telemetry)
+        if names != self._names:
+            self._names = names
+            self._encode = T.JointStateEncoder(names).encode
+        return self._encode(ns, [float(v) for v in telemetry.values()])
 
 
 class ReferenceControllerNode(SampleNode):
@@ -24,40 +41,21 @@ class ReferenceControllerNode(SampleNode):
     STATE_TOPIC = T.REFERENCE_STATE
     SENSORS = (T.STRUCTURE_STATE, T.GROUND_ACCELERATION, T.DAMPER_FORCE)
 
-    def __init__(self, name='reference_controller', **kwargs):
-        super().__init__(name, **kwargs)
-        self.fc_pub = self.publisher_for(T.FORCE_COMMAND)
-        self.state_pub = self.publisher_for(self.STATE_TOPIC)
-        self._fc_encoder = T.Vector3StampedEncoder('damper')
-        self._state_names = None
-        self._state_encoder = None
-
     def build(self, values):
         """Return the AdaptiveReferenceController of the parameters."""
         return builders.build_reference(values, T.SampleClock.from_rate(values['rate_hz']).dt)
 
-    def force_command(self, meas):
-        """Return f_c of sample ``meas`` and the telemetry dict."""
-        fc = self.core.update(meas)
-        return fc, self.core.telemetry()
+    def outputs_of(self, values):
+        """f_c (NaN for an invalid sample) and the controller's state (nothing then)."""
+        return (Output(T.FORCE_COMMAND, T.Vector3StampedEncoder('damper').encode, math.nan),
+                Output(self.STATE_TOPIC, TelemetryEncoder().encode))
 
     def compute(self, k, meas, parts, held):
-        """Publish f_c and the state of sample k stamped t_k."""
-        fc, telemetry = self.force_command(meas)
-        ns = self.sample_clock.ns(k)
-        self.fc_pub.publish(self._fc_encoder.encode(ns, float(fc)))
-        names = tuple(telemetry)
-        if names != self._state_names:
-            self._state_names = names
-            self._state_encoder = T.JointStateEncoder(names)
-        self.state_pub.publish(self._state_encoder.encode(
-            ns, [float(v) for v in telemetry.values()]))
-        return math.isfinite(fc)
-
-    def on_invalid(self, k, parts):
-        """Publish f_c = NaN for sample k (downstream fails safe)."""
-        super().on_invalid(k, parts)
-        self.fc_pub.publish(self._fc_encoder.encode(self.sample_clock.ns(k), math.nan))
+        """Return f_c and the telemetry of sample k (invalid if f_c is not finite)."""
+        fc = self.core.update(meas)
+        if not math.isfinite(fc):
+            return None
+        return float(fc), self.core.telemetry()
 
 
 def main(args=None):

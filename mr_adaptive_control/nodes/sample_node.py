@@ -1,11 +1,21 @@
 """
-The base of the sample-driven controller nodes: parameters, sample, compute, fail-safe.
+The base of the sample-driven controller nodes: lifecycle, sample, compute, outputs, fail-safe.
 
-Design note. Each node is a thin shell over ``core``: it declares the rows the parameter schema
-lists for it (``mr_adaptive_control.params``, ``nodes/parameters.py``), builds its core objects
-from them in one place (``mr_adaptive_control.builders``), assembles the plant's sensor topics
-of one stamp into a core ``Measurement`` (``nodes/assembler.py``), calls the core object
-exactly as the offline runner does, and publishes the result stamped with the sample's own t_k.
+Design note. Each node is a thin, managed shell over ``core`` (a ``LifecycleNode``, see
+``nodes/managed.py``): it declares the rows the parameter schema lists for it
+(``mr_adaptive_control.params``, ``nodes/parameters.py``) when constructed; configure builds
+its core objects from them in one place (``mr_adaptive_control.builders``, kernels warmed up)
+with its publishers and subscriptions; while active it assembles the plant's sensor topics of
+one stamp into a core ``Measurement`` (``nodes/assembler.py``) and its ``compute`` calls the
+core object exactly as the offline runner does and returns the outputs' values, which the base
+class publishes stamped with the sample's own t_k (as a ros2_control ``update()`` writes its
+command interfaces: ``compute`` runs without publishers).
+
+- Lifecycle: inactive, a node ignores samples and publishes nothing; deactivate publishes the
+  fail-safe voltage once (voltage nodes: stamped with the sample the plant is at, as the
+  watchdog reckons it, the next one in lockstep) and reports it on /diagnostics (WARN
+  'inactive: fail-safe voltage ... published'); a re-activated node starts afresh, as at a new
+  run (ros2_controllers' controllers reset their state on activate).
 
 - Fail-safe: a voltage-publishing node publishes ``fail_safe_voltage`` for a sample whose
   inputs are malformed, non-finite or older than ``timeout_periods`` samples, and, in real
@@ -21,7 +31,7 @@ exactly as the offline runner does, and publishes the result stamped with the sa
   (no watchdog fail-safe) until the next run's first sample.
 - Parameters: a live change rebuilds the core objects and carries their run-time state over
   (``core.jit.carry_state``), so the algorithm continues with what it has learned; a
-  next_run change waits for the next run; the rest is read-only.
+  next_run change waits for the next run (or configure); the rest is read-only.
 - Cost per sample: subscriptions take raw CDR and publishers send CDR packed in Python
   (``topics`` encoders/decoders; the wire format is unchanged), each node subscribes only to
   the sensor topics its algorithm reads (or, with ``sensor_bundle``, to the one
@@ -29,18 +39,19 @@ exactly as the offline runner does, and publishes the result stamped with the sa
   under the same topic names), and counters reach ``/diagnostics`` only when it is published.
 """
 
+import functools
 import math
 import time
 
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 
 from mr_adaptive_control import params
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.jit import carry_state
 from mr_adaptive_control.nodes import intra, parameters
 from mr_adaptive_control.nodes.assembler import SampleAssembler
-from mr_adaptive_control.nodes.diagnostics import Diagnostics, ERROR, OK, WARN
+from mr_adaptive_control.nodes.diagnostics import ERROR, OK, WARN
+from mr_adaptive_control.nodes.managed import ManagedNode
 
 
 def clip_voltage(value, v_max, fail_safe):
@@ -65,15 +76,41 @@ def max_jump(values):
                round(values['max_stamp_jump'] * values['rate_hz']))
 
 
-class SampleNode(Node):
+class Output:
     """
-    Base of the sample-driven controller nodes.
+    One output topic of a sample node, like a ros2_control command interface.
 
-    Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`), ``SENSORS`` (the plant's sensor topics
-    their algorithm reads; default all five), ``SECONDARY`` (contract topics besides the
-    plant's sensors), implement ``build(values)`` (returns the core objects, raising
-    ConfigError) and ``compute(k, meas, parts, held)``; set ``PUBLISHES_VOLTAGE`` to get the
-    voltage fail-safe and watchdog.
+    ``topic``: the contract topic; ``encode(ns, value)``: the CDR of one value stamped ``ns``;
+    ``fail_safe``: the value published for an invalid sample (None: nothing is published on
+    this topic then). ``pub`` is the publisher, set while the node is configured.
+    """
+
+    __slots__ = ('topic', 'encode', 'fail_safe', 'pub')
+
+    def __init__(self, topic, encode, fail_safe=None):
+        self.topic = topic
+        self.encode = encode
+        self.fail_safe = fail_safe
+        self.pub = None
+
+
+class SampleNode(ManagedNode):
+    """
+    Base of the sample-driven controller nodes, managed (see ``nodes/managed.py``).
+
+    Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`, also
+    the default node name), ``SENSORS`` (the plant's sensor topics their algorithm reads;
+    default all five), ``SECONDARY`` (contract topics besides the plant's sensors), and
+    implement ``build(values)`` (returns the core objects, raising ConfigError),
+    ``outputs_of(values)`` (the :class:`Output` s, in the order of compute's values; a
+    ``/damper/voltage`` one, from :meth:`make_voltage_output`, gives the node the voltage fail-safe
+    and, in real time, the watchdog) and ``compute(k, meas, parts, held)``, which returns the
+    values and publishes nothing: the base class encodes and publishes them stamped t_k.
+
+    Lifecycle: configure builds the core objects, the outputs' publishers and the
+    subscriptions; activate starts the watchdog and lets samples through (a re-activated node
+    starts afresh, as at a new run); deactivate publishes the fail-safe voltage once (voltage
+    nodes) and from then on ignores samples; cleanup and shutdown destroy all that.
 
     Runs: a new run (see :class:`SampleAssembler`) rebuilds the core objects from the current
     parameters; when the plant announces the end of its run on ``/plant/running``, the node
@@ -82,31 +119,74 @@ class SampleNode(Node):
 
     ``parts`` maps topic names to values (:func:`topics.message_value`): a JointState is
     (position, velocity) tuples, a WrenchStamped/AccelStamped its scalar. Subscriptions take
-    raw CDR and decode it with :func:`topics.raw_decoder`; publishers send CDR packed by the
-    encoders of :mod:`mr_adaptive_control.topics` (:meth:`publish_raw`).
+    raw CDR and decode it with :func:`topics.raw_decoder`; the outputs' encoders pack CDR as
+    the encoders of :mod:`mr_adaptive_control.topics` do.
     """
 
     SCHEMA = None
     SENSORS = T.MEASUREMENT_TOPICS
     SECONDARY = ()
-    PUBLISHES_VOLTAGE = False
     WANTS_MEASUREMENT = True
 
-    def __init__(self, name, **kwargs):
-        self._destroyed = False
-        super().__init__(name, **kwargs)
-        names = params.NODES[self.SCHEMA]
-        self.params = parameters.declare(self, names)
-        # what the core objects are built from: next_run rows wait here for the next run
-        self.active = dict(self.params)
-        self.core = self.build(self.params)
-        self.parameters = parameters.LiveParameters(self, names, self.params, self._prepare,
-                                                    self._apply)
+    def __init__(self, name=None, **kwargs):
+        super().__init__(name or self.SCHEMA, self.SCHEMA, **kwargs)
+        self.parameters = parameters.LiveParameters(self, self.param_names, self.params,
+                                                    self._prepare, self._apply)
         self.sample_clock = T.SampleClock.from_rate(self.params['rate_hz'])
         self.lockstep = bool(self.params['lockstep'])
         self.timeout_periods = int(self.params['timeout_periods'])
         self.fail_safe = float(self.params['fail_safe_voltage'])
-        self.diag = Diagnostics(self, self.params['diagnostics_period'], self.counters)
+        self.core = None
+        self.assembler = None
+        self.outputs = ()
+        self.voltage_output = None
+        self._subs = []
+        self._run_sub = None
+        self._watchdog = None
+        self.autostart()
+
+    # subclasses -------------------------------------------------------------------------
+    def build(self, values):
+        """Return the core objects for ``values`` (raise ConfigError on a bad configuration)."""
+        raise NotImplementedError
+
+    def outputs_of(self, values):
+        """Return the node's :class:`Output` s for ``values``, in the order of compute's."""
+        raise NotImplementedError
+
+    def compute(self, k, meas, parts, held):
+        """
+        Return the output values of sample k (a tuple, one per :attr:`outputs`), or None.
+
+        None, or a phrase saying what is wrong with the inputs, makes the sample invalid: the
+        outputs' fail-safe values are published instead. A valid sample the core refused in
+        part sets ``sample_warning`` (reported as WARN).
+        """
+        raise NotImplementedError
+
+    def make_voltage_output(self):
+        """
+        Return the ``/damper/voltage`` output: clipped into [0, v_max], fail-safe if invalid.
+
+        A non-finite voltage is published as ``fail_safe_voltage``, and so is an invalid
+        sample's.
+        """
+        encode = T.JointStateEncoder([T.VOLTAGE_NAME]).encode
+        v_max, fail_safe = float(self.params['v_max']), self.fail_safe
+
+        def encode_voltage(ns, voltage):
+            return encode(ns, (clip_voltage(voltage, v_max, fail_safe),))
+        return Output(T.VOLTAGE, encode_voltage, fail_safe)
+
+    # lifecycle ---------------------------------------------------------------------------
+    def configure(self):
+        """Build the core objects (kernels warmed up), the outputs and the subscriptions."""
+        self.active_values = dict(self.params)
+        self.core = self.build(self.active_values)
+        self.outputs = tuple(self.outputs_of(self.active_values))
+        for output in self.outputs:
+            output.pub = self.publisher_for(output.topic)
+        self.voltage_output = self.output(T.VOLTAGE)
         sensors = list(self.SENSORS) if self.WANTS_MEASUREMENT else []
         if sensors and T.STRUCTURE_STATE not in sensors:
             sensors.insert(0, T.STRUCTURE_STATE)
@@ -127,7 +207,7 @@ class SampleNode(Node):
         self.last_sample_wall = None
         self.last_k = -1
         self.sample_warning = None
-        self._subs = []
+        self._watch_stale = False
         if sensors and self.params['sensor_bundle']:
             self._subscribe_bundle([t.name for t in sensors])
             sensors = []
@@ -136,29 +216,51 @@ class SampleNode(Node):
         self._run_sub = self.create_subscription(
             T.message_class(T.PLANT_RUNNING), T.node_name_of(T.PLANT_RUNNING), self._on_run,
             T.PLANT_RUNNING.qos)
-        self.voltage_pub = None
-        self._watch_stale = False
-        self._voltage_encoder = T.JointStateEncoder([T.VOLTAGE_NAME])
-        if self.PUBLISHES_VOLTAGE:
-            self.voltage_pub = self.publisher_for(T.VOLTAGE)
-            if not self.lockstep:
-                self._watchdog = intra.timer(self, self._watch_period(False), self._watch,
-                                             Clock(clock_type=ClockType.STEADY_TIME))
+
+    def activate(self):
+        """Start the watchdog (real time, voltage nodes); samples are processed from now."""
+        assembler = self.assembler
+        if assembler.emitted or assembler.pending:
+            # re-activated: the next plant sample, whatever its stamp, starts the node afresh
+            assembler.end_run()
+        self.last_sample_wall = None
+        if self.voltage_output is not None and not self.lockstep:
+            self._watch_stale = False
+            self._watchdog = intra.timer(self, self._watch_period(False), self._watch,
+                                         Clock(clock_type=ClockType.STEADY_TIME))
         self.diag.report(OK, 'waiting for samples')
 
-    # subclasses -------------------------------------------------------------------------
-    def build(self, values):
-        """Return the core objects for ``values`` (raise ConfigError on a bad configuration)."""
-        raise NotImplementedError
+    def deactivate(self):
+        """Stop the watchdog; a voltage node publishes its fail-safe voltage once."""
+        self.destroy_entity(self._watchdog)
+        self._watchdog = None
+        if self.voltage_output is None:
+            self.diag.report(OK, 'inactive')
+            return
+        if self.lockstep or self.last_sample_wall is None:
+            k = self.last_k + 1         # the sample the plant waits for
+        else:                           # the plant's sample now, as the watchdog reckons it
+            silent = time.monotonic() - self.last_sample_wall
+            k = self.last_k + int(silent / self.sample_clock.dt)
+        self.publish_fail_safe_voltage(max(k, 0))
+        self.diag.report(WARN, f'inactive: fail-safe voltage {self.fail_safe:g} V published')
 
-    def compute(self, k, meas, parts, held):
-        """
-        Process sample k (publishing outputs stamped t_k); return True if it was valid.
+    def release(self):
+        """Destroy the subscriptions, publishers, watchdog and core objects."""
+        for entity in self._subs + [self._run_sub, self._watchdog] + [
+                output.pub for output in self.outputs]:
+            if entity is not None:
+                self.destroy_entity(entity)
+        self._subs = []
+        self._run_sub = self._watchdog = None
+        self.outputs = ()
+        self.voltage_output = None
+        self.core = None
+        self.assembler = None
 
-        False, or a phrase saying what is wrong with the inputs, makes it invalid.
-        A valid sample the core refused in part sets ``sample_warning`` (reported as WARN).
-        """
-        raise NotImplementedError
+    def output(self, topic):
+        """Return the :class:`Output` of contract topic ``topic`` (None if not one)."""
+        return next((output for output in self.outputs if output.topic is topic), None)
 
     # machinery ---------------------------------------------------------------------------
     def _prepare(self, values, changed):
@@ -167,26 +269,33 @@ class SampleNode(Node):
 
         A live change rebuilds the core objects from the active values and the new ones and
         carries their run-time state over: the algorithm continues with what it has learned.
-        A next_run change is checked by building the next run's objects now.
+        A next_run change is checked by building the next run's objects now. Unconfigured,
+        a change is checked the same way and configure builds from it.
         """
         algorithm = [name for name in changed if name not in NODE_LEVEL]
+        if self.core is None:                    # unconfigured: configure will build them
+            if algorithm:
+                self.build(values)
+            return None
         if any(params.PARAMETERS[name].change == 'next_run' for name in algorithm):
             self.build(values)
         live = [name for name in algorithm if params.PARAMETERS[name].change == 'live']
         if not live:
             return None
-        active = dict(self.active, **{name: values[name] for name in live})
+        active = dict(self.active_values, **{name: values[name] for name in live})
         return active, self.carried(self.build(active))
 
     def _apply(self, values, prepared):
         """Take an accepted set: the core prepared for it, the node-level live values."""
+        self.diag.period = values['diagnostics_period']
+        if self.core is None:
+            return
         if prepared is not None:
-            self.active, self.core = prepared
+            self.active_values, self.core = prepared
             self.get_logger().info('parameters changed: the algorithm continues with them')
         for name in NODE_LEVEL:
-            self.active[name] = values[name]
+            self.active_values[name] = values[name]
         self.assembler.max_jump = max_jump(values)
-        self.diag.period = values['diagnostics_period']
 
     def carried(self, core):
         """Return ``core`` continuing the current core objects' run-time state."""
@@ -209,8 +318,8 @@ class SampleNode(Node):
             diag.report(WARN, f'stamps jumped from {t_last:.9g} s to {t:.9g} s: following the '
                         'plant')
             return
-        self.active = dict(self.params)
-        self.core = self.build(self.active)
+        self.active_values = dict(self.params)
+        self.core = self.build(self.active_values)
         self.run_end_k = None
         self.last_k = k - 1
         self.last_sample_wall = time.monotonic()    # the watchdog guards the new run from now
@@ -222,7 +331,7 @@ class SampleNode(Node):
 
     def _on_run(self, msg):
         """Take the plant's /plant/running: at the end of a run, go idle after its last sample."""
-        if self._destroyed or len(msg.position) != 1 or msg.position[0] != 0.0:
+        if not self.active or len(msg.position) != 1 or msg.position[0] != 0.0:
             return
         k = self.sample_clock.index(msg.header.stamp)
         if k is None:
@@ -242,9 +351,8 @@ class SampleNode(Node):
         self.diag.publish()
 
     def _subscribe(self, topic):
-        name = topic.name
-        put = self.assembler.put
-        self._subscribe_raw(topic, lambda ns, value: put(name, ns, value))
+        # a partial, not a lambda: one Python call less per message
+        self._subscribe_raw(topic, functools.partial(self.assembler.put, topic.name))
 
     def _subscribe_bundle(self, names):
         """Take the sensor topics ``names`` of each sample from one /structure/measurement."""
@@ -261,7 +369,7 @@ class SampleNode(Node):
         decode = T.raw_decoder(topic)
 
         def callback(data):
-            if self._destroyed:
+            if not self.active:         # inactive: samples are ignored
                 return
             try:
                 ns, value = decode(data)
@@ -309,17 +417,18 @@ class SampleNode(Node):
                 problem = T.measurement_problem(parts, self.params['sensor_bundle'])
                 reason = f'{problem} at sample {k}: fail-safe'
         self.sample_warning = None
-        try:
-            valid = self.compute(k, meas, parts, held) if reason is None else False
-        except Exception as exc:  # noqa: B902 - a core failure must fail passive, not crash
-            self.errors += 1
-            valid = False
-            reason = f'{type(exc).__name__} in {self.get_name()} at sample {k}: {exc}'
-        if isinstance(valid, str):
-            reason = f'{valid} at sample {k}: fail-safe'
-            valid = False
+        values = None
+        if reason is None:
+            try:
+                values = self.compute(k, meas, parts, held)
+            except Exception as exc:  # noqa: B902 - a core failure must fail passive, not crash
+                self.errors += 1
+                reason = f'{type(exc).__name__} in {self.get_name()} at sample {k}: {exc}'
         diag = self.diag
-        if valid:
+        if isinstance(values, tuple):
+            ns = self.sample_clock.ns(k)
+            for output, value in zip(self.outputs, values):
+                output.pub.publish(output.encode(ns, value))
             if self.sample_warning is not None:
                 diag.report(WARN, self.sample_warning)
             elif held:
@@ -328,38 +437,29 @@ class SampleNode(Node):
                 diag.report(OK, 'running')
         else:
             self.fail_safe_samples += 1
-            if reason is None:
+            if isinstance(values, str):
+                reason = f'{values} at sample {k}: fail-safe'
+            elif reason is None:
                 reason = f'non-finite input or output at sample {k}: fail-safe'
-            self.on_invalid(k, parts)
+            self.publish_outputs(k, [output.fail_safe for output in self.outputs])
             diag.report(ERROR, reason)
         if self.run_end_k is not None and k >= self.run_end_k:
             self._end_run()
 
-    def on_invalid(self, k, parts):
-        """Publish the fail-safe outputs of sample k (voltage nodes: the fail-safe voltage)."""
-        if self.voltage_pub is not None:
-            self.publish_voltage(k, self.fail_safe)
+    def publish_outputs(self, k, values):
+        """Publish ``values`` (one per output; None: nothing on that one) stamped t_k."""
+        ns = self.sample_clock.ns(k)
+        for output, value in zip(self.outputs, values):
+            if value is not None:
+                output.pub.publish(output.encode(ns, value))
 
-    def publish_voltage(self, k, voltage):
-        """Publish ``voltage`` (clipped into [0, v_max]) stamped t_k; return what was sent."""
-        value = clip_voltage(voltage, self.v_max, self.fail_safe)
-        self.voltage_pub.publish(self._voltage_encoder.encode(self.sample_clock.ns(k),
-                                                              (value,)))
-        return value
-
-    @property
-    def v_max(self):
-        """Highest voltage this node may publish (V)."""
-        return float(self.params.get('v_max', 2.25))
-
-    def destroy_node(self):
-        """Stop handling samples (queued callbacks are ignored), then destroy the node."""
-        self._destroyed = True
-        intra.release(self)
-        return super().destroy_node()
+    def publish_fail_safe_voltage(self, k):
+        """Publish ``fail_safe_voltage`` on /damper/voltage stamped t_k."""
+        output = self.voltage_output
+        output.pub.publish(output.encode(self.sample_clock.ns(k), self.fail_safe))
 
     def _watch(self):
-        if self._destroyed or self.last_sample_wall is None:
+        if not self.active or self.last_sample_wall is None:
             return
         silent = time.monotonic() - self.last_sample_wall
         periods = int(silent / self.sample_clock.dt)
@@ -369,8 +469,7 @@ class SampleNode(Node):
                 return
             if not self._watch_stale:
                 self._set_watch(True)
-            k = self.last_k + periods
-            self.publish_voltage(k, self.fail_safe)
+            self.publish_fail_safe_voltage(self.last_k + periods)
             self.fail_safe_samples += 1
             self.diag.values['silent_periods'] = periods
             self.diag.report(ERROR, f'no sample for >= {self.timeout_periods} periods: '
