@@ -307,12 +307,15 @@ class SampleNode(ManagedNode):
         diag = self.diag
         if event == 'implausible':
             # at most one report a second (each is counted): a stream of them, even during a
-            # fail-safe, costs no /diagnostics message per sample
+            # fail-safe, costs no /diagnostics message per sample; published at once, since
+            # at an unchanged level (a late input held, say) the next sample's report would
+            # replace it before the next period
             now = time.monotonic()
             if now - self._implausible_reported >= 1.0:
                 self._implausible_reported = now
                 diag.report(WARN, f'implausible stamp {t:.9g} s on {topic} (last sample '
                             f'{t_last:.9g} s): rejected')
+                diag.publish()
             return
         if event == 'resync':
             diag.report(WARN, f'stamps jumped from {t_last:.9g} s to {t:.9g} s: following the '
