@@ -28,11 +28,14 @@ simulate --graph``, ``mrac demo``); :func:`run_graph` also gives the histories a
 ends every one of them by PID; :class:`Probe` is the test side of such runs (a node in its own
 context that records and publishes contract topics).
 
-Design note. Lockstep start-up is race-free: the plant is created with ``autostart: false``
-and :meth:`Graph.start` starts it only once every publisher in the graph is matched with every
-subscription of the same topic in the graph (DDS discovery is asynchronous even in one
-process). The plant then drives the run: each voltage stamped t_k steps it, so
-:meth:`Graph.run` just spins until the plant reports ``finished``.
+Design note. The nodes are managed (``nodes/managed.py``) and configure and activate themselves
+when created (``lifecycle.autostart``, default true), as under ``ros2 run``; their lifecycle
+services are there for a test to drive. Lockstep start-up is race-free: the plant is created
+with ``autostart: false`` (its own start of a run, not the lifecycle) and :meth:`Graph.start`
+starts it only once every publisher in the graph is matched with every subscription of the same
+topic in the graph (DDS discovery is asynchronous even in one process). The plant then drives
+the run: each voltage stamped t_k steps it, so :meth:`Graph.run` just spins until the plant
+reports ``finished``.
 """
 
 from dataclasses import dataclass

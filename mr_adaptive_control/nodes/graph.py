@@ -5,7 +5,8 @@ Design note. The ROS 2 composition idea without components: ``graph`` builds the
 named by the ``nodes`` parameter (default: the fully adaptive loop with the plant) in this
 process, all under the global ``--ros-args`` (so ``-p``, ``--params-file``, ``__ns`` apply to
 each), and spins them on one EventsExecutor for the lowest latency. Each node keeps its own
-name, parameters and topics, exactly as when it runs alone with ``ros2 run``; between them
+name, parameters, lifecycle services and topics, exactly as when it runs alone with
+``ros2 run`` (``-p lifecycle.autostart:=false`` leaves every one unconfigured); between them
 the contract topics take the intra-process path of ``nodes/intra.py`` (as rclcpp's
 intra-process communication does for composed components), and DDS only for readers in
 other processes.

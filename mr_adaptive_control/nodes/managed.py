@@ -139,7 +139,7 @@ class ManagedNode(LifecycleNode):
         return SUCCESS
 
     def on_error(self, state):
-        """A transition raised: release everything, back to unconfigured, ERROR."""
+        """Release everything after a transition raised: unconfigured, ERROR."""
         self.active = False
         self._release()
         self.diag.report(ERROR, 'a lifecycle transition failed: unconfigured')

@@ -52,13 +52,12 @@ from rclpy.time import Time
 from rclpy.time_source import TimeSource
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mr_adaptive_control import builders, params
+from mr_adaptive_control import builders
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes import intra, parameters
 from mr_adaptive_control.nodes.diagnostics import ERROR, OK, WARN
 from mr_adaptive_control.nodes.managed import ManagedNode
 from mr_adaptive_control.nodes.runner import main_for
-
 
 
 class PlantNode(ManagedNode):

@@ -1,15 +1,17 @@
 """
 How a node process runs: executor, start-up checks, spin, and a quiet end.
 
-Design note. :func:`main_for` is what every node's executable calls. A process started by
-:func:`run_nodes` checks its params files first (one line instead of rcl's multi-line error),
-uses ``rclpy.experimental.EventsExecutor`` (several times cheaper per callback; the portable
-``SingleThreadedExecutor`` where it cannot be created or ``MRAC_EXECUTOR=single``), freezes
-the garbage collector's view of the start-up objects (``gc.freeze``) and, with
-``MRAC_RT_PRIORITY=<1..99>`` in the environment, runs under SCHED_FIFO at that priority, set
-before ``rclpy.init`` so the middleware's threads inherit it (refused quietly where the machine
-does not allow it). It prints one line and exits 2 on an invalid configuration, and exits 0 on
-SIGINT/SIGTERM at any moment (``nodes/process.py``).
+Design note. :func:`main_for` is what every node's executable calls. Its nodes are managed
+(``nodes/managed.py``): constructing one configures and activates it unless its
+``lifecycle.autostart`` is false, when it waits for the lifecycle services while this spins. A
+process started by :func:`run_nodes` checks its params files first (one line instead of rcl's
+multi-line error), uses ``rclpy.experimental.EventsExecutor`` (several times cheaper per
+callback; the portable ``SingleThreadedExecutor`` where it cannot be created or
+``MRAC_EXECUTOR=single``), freezes the garbage collector's view of the start-up objects
+(``gc.freeze``) and, with ``MRAC_RT_PRIORITY=<1..99>`` in the environment, runs under
+SCHED_FIFO at that priority, set before ``rclpy.init`` so the middleware's threads inherit it
+(refused quietly where the machine does not allow it). It prints one line and exits 2 on an
+invalid configuration, and exits 0 on SIGINT/SIGTERM at any moment (``nodes/process.py``).
 """
 
 import gc
