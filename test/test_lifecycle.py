@@ -11,6 +11,8 @@ The managed nodes' lifecycle, driven through the standard lifecycle services.
   ``-p lifecycle.autostart:=false`` stays unconfigured until the test configures and
   activates it; it answers a sample, and deactivate puts the fail-safe voltage on
   /damper/voltage.
+- A lockstep plant deactivated mid-run publishes nothing and steps no further; activated
+  again it goes on with the voltage that came meanwhile and finishes without a timeout.
 - Without services: a configuration the builders refuse fails configure (unconfigured,
   ERROR naming the parameter) or, with autostart, raises from the constructor; ``compute``
   returns the outputs' values and needs no publisher.
@@ -298,3 +300,24 @@ def test_compute_returns_the_outputs_and_publishes_nothing(context):
         assert node.voltage_output.fail_safe == FAIL_SAFE
     finally:
         node.destroy_node()
+
+
+def test_a_deactivated_lockstep_plant_pauses_and_resumes_where_it_was():
+    from mr_adaptive_control.harness import Graph
+    with Graph(['plant', 'constant_voltage'], params={'duration': 0.2},
+               node_params={'constant_voltage': {'voltage': VOLTAGE}}) as graph:
+        graph.start()
+        plant = graph.plant
+        end = time.monotonic() + TIMEOUT
+        while plant.plant.k < 50 and time.monotonic() < end:
+            graph.executor.spin_once(timeout_sec=0.02)
+        assert plant.trigger_deactivate() == SUCCESS
+        paused = plant.plant.k
+        graph.spin(0.5)
+        assert plant.plant.k == paused and not plant.finished
+        assert plant.diag.reason == f'inactive: paused at sample {paused}'
+        assert plant.trigger_activate() == SUCCESS
+        graph.run(timeout=TIMEOUT)
+        counters = plant.counters()
+    assert counters['k'] == plant.steps == 200
+    assert counters['timeouts'] == 0 and counters['on_time'] == 200
