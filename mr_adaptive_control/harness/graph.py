@@ -2,7 +2,10 @@
 The in-process graph: chosen nodes in one context and executor, their topics collected.
 
 :class:`Graph` (see the package docstring) and what it collects (:class:`TopicData`).
-Lockstep start-up is race-free: the plant is created with ``autostart: false`` and
+The nodes are managed (``nodes/managed.py``) and configure and activate themselves when
+created (``lifecycle.autostart``, default true), as under ``ros2 run``; their lifecycle
+services are there for a test to drive. Lockstep start-up is race-free: the plant is created
+with ``autostart: false`` (its own start of a run, not the lifecycle) and
 :meth:`Graph.start` starts it only once every publisher in the graph is matched with every
 subscription of the same topic in the graph (DDS discovery is asynchronous even in one
 process). The plant then drives the run: each voltage stamped t_k steps it, so
