@@ -197,6 +197,9 @@ def test_one_process_configure_activate_deactivate_activate_cleanup(context):
         assert life.state() == 'unconfigured'
         assert not node.outputs and node.core is None
         assert not [sub for sub in node.subscriptions if 'structure' in sub.topic_name]
+        # nothing of the intra-process delivery is left (a configure makes it anew)
+        assert not [pub for pub in node.publishers if '_mrac_intra' in pub.topic_name]
+        assert not [sub for sub in node.subscriptions if '_mrac_intra' in sub.topic_name]
         assert tester.spin_until(lambda: tester.voltage_sub.get_publisher_count() == 0,
                                  TIMEOUT)
         assert feed(range(15, 18), 0) == []

@@ -54,13 +54,14 @@ SHORTER = {
         ' --start 2.5 --wait 0',
     'mrac frf': 'mrac frf --duration 5',
     'mrac robustness': 'mrac robustness --duration 2',
-    'make bench': "make -C {repo} bench VENV={venv} ARGS='--quick "
-                  "--output {scratch}/bench-results.json'",
 }
 
 #: README line -> reason it is not run.
 EXCLUDED = {
     'make test': 'runs the whole suite, this test among them',
+    'make bench': 'over 100 s even with --quick (a seventh of the suite); its parts run in '
+                  'test_bench.py (mrac bench --series 1 --quick, measured for real) and '
+                  'test_bench_tuning.py (mrac bench --quick with the measurements replaced)',
     'mkdir -p ~/ws/src && cd ~/ws/src && git clone <this repository> mr_adaptive_control':
         'a clone from the network into the home directory; <this repository> is a placeholder',
     'cd ~/ws && pip install -r src/mr_adaptive_control/requirements.txt':
@@ -77,9 +78,9 @@ EXCLUDED = {
 #: A bag as SIGKILL leaves it: the shipped adaptive bag's MCAP file cut at 60 %, no summary.
 KILLED_RUN_CUT = 0.6
 
-#: Lines of blocks that take more than 20-30 s even shortened (graph start-ups, the bench, the
-#: robustness sweep).
-SLOW_LINES = ('make demo', 'make bench', 'mrac robustness')
+#: Lines of blocks that take more than 20-30 s even shortened (graph start-ups, the robustness
+#: sweep).
+SLOW_LINES = ('make demo', 'mrac robustness')
 
 
 def _fenced_blocks(text):

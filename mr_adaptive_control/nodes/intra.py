@@ -260,7 +260,10 @@ def release(node):
             subs.remove(sub)
             if bus.armed is sub.wake:
                 bus.armed = None
-    bus.wakers.pop(node, None)
+    waker = bus.wakers.pop(node, None)
+    if waker is not None:                   # a configure after a cleanup makes a new one
+        node.destroy_publisher(waker.pub)
+        node.destroy_subscription(waker.sub)
     if all(s.closed for s in bus.queue):
         bus.queue.clear()
     bus.arm_backlog()
