@@ -13,6 +13,9 @@ A row validates a value once, naming the ROS parameter; the core constructors ke
 checks for callers that build core objects directly, and a refusal of theirs is renamed to the
 ROS parameter by :func:`ros_error`. The rows' defaults are the core constructors' defaults
 (``test_params.py`` compares them), so an offline run and a node built from defaults agree.
+
+The module is longer than the others because it is the table itself: one row per parameter
+of every node, in one place, with the code that reads it around it.
 """
 
 from dataclasses import dataclass
