@@ -34,10 +34,10 @@ def context():
         ctx.try_shutdown()
 
 
-def _run(context, rate_hz, slow_step_s=0.0):
+def _run(context, rate_hz, slow_step_s=0.0, duration=0.0):
     """Spin plant + constant voltage for WINDOW_S; return (plant, published statuses, ticks/s)."""
     shared = {'rate_hz': rate_hz, 'diagnostics_period': 0.25}
-    overrides = dict(shared, autostart=False, duration=0.0, control_start=0.0)
+    overrides = dict(shared, autostart=False, duration=duration, control_start=0.0)
     kwargs = {'context': context, 'use_global_arguments': False,
               'start_parameter_services': False}
     plant = PlantNode(parameter_overrides=[Parameter(k, value=v) for k, v in overrides.items()],
@@ -95,3 +95,12 @@ def test_a_step_longer_than_a_period_is_counted_and_warned(context):
     assert last.level == WARN and 'real time not kept at 100 Hz' in last.message
     assert int(values['skipped_periods']) == counters['skipped_periods']
     assert int(values['overruns']) == counters['overruns']
+
+
+def test_a_run_that_ends_while_real_time_is_not_kept_still_reports_finished(context):
+    """The last tick's overrun is counted, but the run's end is the status, not a WARN."""
+    rate = 100.0
+    plant, statuses, _ = _run(context, rate, slow_step_s=2.5 / rate, duration=0.3)
+    assert plant.finished and plant.counters()['overruns'] > 0, plant.counters()
+    assert plant.diag.level == OK and plant.diag.reason.startswith('finished'), (
+        plant.diag.reason)

@@ -362,7 +362,8 @@ class PlantNode(ManagedNode):
     def _real_time_missed(self):
         """WARN for at least one diagnostics period from now (unless something is worse)."""
         self._missed_until = time.monotonic() + self.params['diagnostics_period']
-        if self.diag.level <= WARN:
+        # the tick that ended the run: counted, but the status stays 'finished'
+        if self.diag.level <= WARN and not self.finished:
             self.diag.report(WARN, self._missed_reason)
 
     def _report_running(self):
