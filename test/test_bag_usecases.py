@@ -79,7 +79,8 @@ def test_reidentification_from_bag(run_bag, lockstep, real_time_bag, tmp_path):
         graph.start()
         pace = '/damper/estimate' if lockstep else None
         thread = threading.Thread(target=lambda: counts.update(replay(
-            str(run_bag), topics=MEASUREMENT, clock=lockstep, wait_for_subscribers=20.0,
+            # the identifier reads three of the five topics: the wait ends at its timeout
+            str(run_bag), topics=MEASUREMENT, clock=lockstep, wait_for_subscribers=5.0,
             pace_topic=pace)))
         thread.start()
         end = time.monotonic() + 60.0

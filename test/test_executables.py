@@ -28,7 +28,7 @@ PACKAGE = 'mr_adaptive_control'
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(REPO, 'config')
 RATE_HZ = 500.0
-WINDOW = 3.0
+WINDOW = 2.0
 
 #: exe -> (params file, feeders: [(exe, extra -p params)], output topic measured)
 CASES = {

@@ -53,12 +53,14 @@ SHORTER = {
         'mrac replay bags/el-centro-adaptive --rate 0.5 --clock --topics /ground/acceleration'
         ' --start 2.5 --wait 0',
     'mrac frf': 'mrac frf --duration 5',
-    'mrac robustness': 'mrac robustness --duration 2',
 }
 
 #: README line -> reason it is not run.
 EXCLUDED = {
     'make test': 'runs the whole suite, this test among them',
+    'mrac robustness': 'test_robustness.py runs the same sweep (shortened) and reads its table '
+                       'back from the bags; here it would add 23 s to the suite',
+    'mrac robustness --from-bags out/robustness/bags': 'needs the bags of the line before',
     'make bench': 'over 100 s even with --quick (a seventh of the suite); its parts run in '
                   'test_bench.py (mrac bench --series 1 --quick, measured for real) and '
                   'test_bench_tuning.py (mrac bench --quick with the measurements replaced)',
@@ -78,9 +80,8 @@ EXCLUDED = {
 #: A bag as SIGKILL leaves it: the shipped adaptive bag's MCAP file cut at 60 %, no summary.
 KILLED_RUN_CUT = 0.6
 
-#: Lines of blocks that take more than 20-30 s even shortened (graph start-ups, the robustness
-#: sweep).
-SLOW_LINES = ('make demo', 'mrac robustness')
+#: Lines of blocks that take more than 20-30 s even shortened (graph start-ups).
+SLOW_LINES = ('make demo',)
 
 
 def _fenced_blocks(text):
