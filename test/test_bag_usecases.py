@@ -21,6 +21,8 @@ from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.bag.samples import write_synthetic_bag
 
 MEASUREMENT = [t.name for t in T.MEASUREMENT_TOPICS]
+#: What the identifier node subscribes to.
+IDENTIFIER_INPUTS = [T.STRUCTURE_STATE.name, T.DAMPER_FORCE.name, T.APPLIED_VOLTAGE.name]
 
 pytestmark = pytest.mark.ros
 
@@ -79,8 +81,8 @@ def test_reidentification_from_bag(run_bag, lockstep, real_time_bag, tmp_path):
         graph.start()
         pace = '/damper/estimate' if lockstep else None
         thread = threading.Thread(target=lambda: counts.update(replay(
-            # the identifier reads three of the five topics: the wait ends at its timeout
-            str(run_bag), topics=MEASUREMENT, clock=lockstep, wait_for_subscribers=5.0,
+            # the topics the identifier reads: the wait ends once it subscribes to them
+            str(run_bag), topics=IDENTIFIER_INPUTS, clock=lockstep, wait_for_subscribers=20.0,
             pace_topic=pace)))
         thread.start()
         end = time.monotonic() + 60.0
@@ -90,7 +92,7 @@ def test_reidentification_from_bag(run_bag, lockstep, real_time_bag, tmp_path):
             graph.spin(0.05)
         thread.join(timeout=10.0)
         data = graph.topic('/damper/estimate')
-    assert counts == dict.fromkeys(MEASUREMENT, 501)
+    assert counts == dict.fromkeys(IDENTIFIER_INPUTS, 501)
     reference = recorded[data.k]
     scale = np.maximum(np.abs(reference), 1e-12)
     worst = float(np.max(np.abs(data.position - reference) / scale))
