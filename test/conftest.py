@@ -69,3 +69,15 @@ def ros_env():
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['PYTHONUNBUFFERED'] = '1'
     return env
+
+
+@pytest.fixture
+def context():
+    """Yield an rclpy context of the test's own (signal handlers left to pytest), then end it."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        yield ctx
+    finally:
+        ctx.try_shutdown()

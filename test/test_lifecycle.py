@@ -135,16 +135,6 @@ def _level(level):
     return int.from_bytes(level, 'little') if isinstance(level, bytes) else int(level)
 
 
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
-
-
 def test_one_process_configure_activate_deactivate_activate_cleanup(context):
     from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
     node = ConstantVoltageNode(context=context, use_global_arguments=False, parameter_overrides=[

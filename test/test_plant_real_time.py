@@ -11,7 +11,6 @@ status is WARN with the counters among the published values.
 import time
 
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
 
 from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
@@ -22,16 +21,6 @@ from mr_adaptive_control.nodes.runner import make_executor
 pytestmark = pytest.mark.ros
 
 WINDOW_S = 1.5
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    try:
-        yield ctx
-    finally:
-        ctx.try_shutdown()
 
 
 def _run(context, rate_hz, slow_step_s=0.0, duration=0.0):
