@@ -39,30 +39,39 @@ def nominal_structure(values):
                          values['structure.stiffness'], values['structure.damper_floor'])
 
 
-def ground_motion(values):
+def ground_motion(values, record=None):
     """
     Return the plant's GroundMotion (None for 'none').
 
-    A bag (directory or .mcap) gives its recorded ``/ground/acceleration``: the motion as that
-    run played it, so ``excitation.time_scale`` and ``excitation.delay`` are not applied again
+    ``record``, a GroundMotion, replaces the one ``excitation`` names (a study loads its
+    records once, where the files are, and hands the motion to the runs); ``excitation.scale``,
+    ``excitation.time_scale`` and ``excitation.delay`` apply to it all the same. A bag
+    (directory or .mcap) gives its recorded ``/ground/acceleration``: the motion as that run
+    played it, so ``excitation.time_scale`` and ``excitation.delay`` are not applied again
     (``excitation.scale`` is).
     """
     name = values['excitation']
-    if name in ('none', ''):
+    if record is None and name in ('none', ''):
         return None
+    if record is not None:
+        return _played(record, values)
     # here, not at the top: the bag package loads rosbags, which only a bag path needs
     from mr_adaptive_control.bag.excitation import is_bag_path, record_from_bag
     if is_bag_path(name):
         return record_from_bag(name).scaled(values['excitation.scale'], 1.0)
-    record = gm.load(name)
+    return _played(gm.load(name), values)
+
+
+def _played(record, values):
+    """Return ``record`` as the plant plays it: scaled, time-scaled, delayed."""
     record = record.scaled(values['excitation.scale'], values['excitation.time_scale'])
     if values['excitation.delay'] > 0.0:
         record = record.delayed(values['excitation.delay'])
     return record
 
 
-def build_plant(values, dt):
-    """Return the core Plant of the plant node's parameters."""
+def build_plant(values, dt, record=None):
+    """Return the core Plant of the plant node's parameters (``record``: see ground_motion)."""
     structure = nominal_structure(values).scaled(values['mismatch.mass'],
                                                  values['mismatch.damping'],
                                                  values['mismatch.stiffness'])
@@ -72,8 +81,8 @@ def build_plant(values, dt):
     substeps = values['substeps'] or None
     link = VoltageLink(values['fault.voltage_delay'], values['fault.voltage_drop'],
                        values['fault.seed'])
-    plant = Plant(structure, damper, ground_motion(values), dt, substeps=substeps, noise=noise,
-                  fail_safe_voltage=values['fail_safe_voltage'],
+    plant = Plant(structure, damper, ground_motion(values, record), dt, substeps=substeps,
+                  noise=noise, fail_safe_voltage=values['fail_safe_voltage'],
                   control_start=values['control_start'], link=link)
     plant.step(0.0)             # loads the compiled integrator now, not at the first sample
     plant.reset()

@@ -24,44 +24,18 @@ from mr_adaptive_control.core.structure import PAPER_DAMPING, PAPER_MASSES, PAPE
 from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
-from mr_adaptive_control.scenario import noise_levels, run_scenario
+from mr_adaptive_control.scenario import run_scenario, scenario_overrides
 from mr_adaptive_control.strategies import STRATEGIES
+from mr_adaptive_control.study import command as study_command
 
 
 def _scenario_overrides(args):
-    """Map the simulate options onto parameter values (keys as the ROS parameters)."""
-    factor = 1.0 + args.structure_error
-    if factor <= 0.0:
-        raise ConfigError(f'--structure-error must be > -1, got {args.structure_error}')
-    # The plant stays the paper's structure; the controllers' nominal model is off by the
-    # given relative error: the LQG design uses it, and so do the adaptive reference
-    # controller's prior (its projection box and the m1 of the augmented error).
-    nominal = ShearBuilding().scaled(factor, factor, factor)
-    theta_min, theta_max = prior_box(structure_theta(nominal))
-    overrides = {
-        'reference.theta_min': list(theta_min),
-        'reference.theta_max': list(theta_max),
-        'reference.m1_nominal': float(nominal.masses[0]),
-        'damper.model': args.damper,
-        'excitation': args.excitation,
-        'excitation.scale': args.scale,
-        'excitation.time_scale': args.time_scale,
-        'excitation.delay': args.control_start if args.delay is None else args.delay,
-        'control_start': args.control_start,
-        'structure.masses': [m * factor for m in PAPER_MASSES],
-        'structure.damping': [c * factor for c in PAPER_DAMPING],
-        'structure.stiffness': [k * factor for k in PAPER_STIFFNESS],
-        'mismatch.mass': 1.0 / factor,
-        'mismatch.damping': 1.0 / factor,
-        'mismatch.stiffness': 1.0 / factor,
-        'noise.seed': args.seed,
-        'fault.voltage_delay': args.voltage_delay,
-        'fault.voltage_drop': args.voltage_drop,
-        'fault.seed': args.seed,
-    }
-    if args.noise:
-        overrides.update(noise_levels(args.noise, overrides))
-    return overrides
+    """Map the scenario options of a subcommand onto parameter values."""
+    return scenario_overrides(
+        damper=args.damper, excitation=args.excitation, scale=args.scale,
+        time_scale=args.time_scale, delay=args.delay, control_start=args.control_start,
+        structure_error=args.structure_error, seed=args.seed, noise=args.noise,
+        voltage_delay=args.voltage_delay, voltage_drop=args.voltage_drop)
 
 
 def _write_run(out_dir, result, metrics):
@@ -424,6 +398,7 @@ def build_parser():
                        'README.md and doc/parameters.md in the current directory')
     table.set_defaults(func=cmd_params)
     bag_commands.register(sub)
+    study_command.register(sub)
     return parser
 
 

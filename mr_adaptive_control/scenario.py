@@ -16,7 +16,10 @@ import numpy as np
 from mr_adaptive_control import strategies
 from mr_adaptive_control.core.dampers import PaperDamper
 from mr_adaptive_control.core.metrics import convergence_time
+from mr_adaptive_control.core.reference import prior_box, structure_theta
 from mr_adaptive_control.core.runner import run
+from mr_adaptive_control.core.structure import PAPER_DAMPING, PAPER_MASSES, PAPER_STIFFNESS
+from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.core.validation import ConfigError
 
 #: Defaults of the paper's El Centro scenario (why x5 and why the delay:
@@ -29,26 +32,91 @@ EL_CENTRO = {'excitation': 'el-centro', 'excitation.time_scale': DEFAULT_TIME_SC
              'excitation.delay': DEFAULT_CONTROL_START, 'control_start': DEFAULT_CONTROL_START}
 
 
-def noise_levels(fraction, overrides):
-    """Sensor noise std of each channel = ``fraction`` x its peak in a passive-off run."""
+def noise_levels(fraction, values, record=None, dt=1e-3):
+    """
+    Return sensor noise std of each channel = ``fraction`` x its peak in a passive-off run.
+
+    ``values`` are a scenario's parameter values (:func:`strategies.scenario_values`); the
+    passive-off run plays their record (or ``record``, see builders.ground_motion) without
+    noise, over the default duration.
+    """
     if not 0.0 <= fraction < 1.0:
-        raise ConfigError(f'--noise must be in [0, 1), got {fraction}')
-    quiet = {k: v for k, v in overrides.items() if not k.startswith('noise.')}
-    _, result, _ = run_scenario('passive-off', quiet)
+        raise ConfigError(f'noise must be in [0, 1), got {fraction}')
+    defaults = strategies.default_values()
+    quiet = {k: defaults[k] if k.startswith('noise.') else v for k, v in values.items()}
+    _, result = run_values('passive-off', quiet, None, dt, record)
     peaks = {'x': result.x, 'xd': result.xd, 'abs_acc': result.abs_acc,
              'ground_acc': result.ground_acc, 'force': result.force}
     return {f'noise.{name}': fraction * float(np.max(np.abs(values)))
             for name, values in peaks.items()}
 
 
-def run_scenario(strategy, overrides, duration=None, dt=1e-3):
+def scenario_overrides(damper='seed', excitation='el-centro', scale=1.0,
+                       time_scale=DEFAULT_TIME_SCALE, delay=None,
+                       control_start=DEFAULT_CONTROL_START, structure_error=0.0, seed=0,
+                       noise=0.0, voltage_delay=0, voltage_drop=0.0, record=None):
+    """
+    Return the parameter values (keys as the ROS parameters) of a scenario's options.
+
+    The options are ``mrac simulate``'s and a study's variant keys: ``structure_error`` is the
+    relative error of the controllers' nominal k, c, m (the plant stays the paper's
+    structure), ``noise`` the sensor noise std as a fraction of each signal's passive-off peak
+    (:func:`noise_levels`, on ``record`` if given), ``seed`` that of the noise and of the
+    voltage faults, ``delay`` the zeros before the record (default: ``control_start``).
+    """
+    factor = 1.0 + structure_error
+    if factor <= 0.0:
+        raise ConfigError(f'structure_error must be > -1, got {structure_error}')
+    # The controllers' nominal model is off by the given relative error: the LQG design uses
+    # it, and so do the adaptive reference controller's prior (its projection box and the m1
+    # of the augmented error); the mismatch factors keep the true plant the paper's.
+    nominal = ShearBuilding().scaled(factor, factor, factor)
+    theta_min, theta_max = prior_box(structure_theta(nominal))
+    overrides = {
+        'reference.theta_min': list(theta_min),
+        'reference.theta_max': list(theta_max),
+        'reference.m1_nominal': float(nominal.masses[0]),
+        'damper.model': damper,
+        'excitation': excitation,
+        'excitation.scale': scale,
+        'excitation.time_scale': time_scale,
+        'excitation.delay': control_start if delay is None else delay,
+        'control_start': control_start,
+        'structure.masses': [m * factor for m in PAPER_MASSES],
+        'structure.damping': [c * factor for c in PAPER_DAMPING],
+        'structure.stiffness': [k * factor for k in PAPER_STIFFNESS],
+        'mismatch.mass': 1.0 / factor,
+        'mismatch.damping': 1.0 / factor,
+        'mismatch.stiffness': 1.0 / factor,
+        'noise.seed': seed,
+        'fault.voltage_delay': voltage_delay,
+        'fault.voltage_drop': voltage_drop,
+        'fault.seed': seed,
+    }
+    if noise:
+        values = strategies.scenario_values('passive-off', **overrides)
+        overrides.update(noise_levels(noise, values, record))
+    return overrides
+
+
+def run_scenario(strategy, overrides, duration=None, dt=1e-3, record=None):
     """Run one strategy offline; return (plant, RunResult, metrics dict)."""
     values = strategies.scenario_values(strategy, **overrides)
-    plant, controller = strategies.build(strategy, values, dt)
+    plant, result = run_values(strategy, values, duration, dt, record)
+    return plant, result, scenario_metrics(plant, result)
+
+
+def run_values(strategy, values, duration=None, dt=1e-3, record=None):
+    """
+    Run one strategy offline on validated ``values``; return (plant, RunResult).
+
+    ``values`` as :func:`strategies.scenario_values` returns them; ``record``, a GroundMotion,
+    replaces the one ``excitation`` names; ``duration`` None is :func:`default_duration`.
+    """
+    plant, controller = strategies.build(strategy, values, dt, record)
     if duration is None:
         duration = default_duration(plant)
-    result = run(plant, controller, duration)
-    return plant, result, scenario_metrics(plant, result)
+    return plant, run(plant, controller, duration)
 
 
 def default_duration(plant):

@@ -62,9 +62,14 @@ def graph(strategy, values):
     return list(GRAPH_NODES[strategy]), node_params
 
 
-def build(strategy, values, dt):
-    """Return (plant, controller) of ``strategy`` from ``values``."""
-    plant = builders.build_plant(values, dt)
+def build(strategy, values, dt, record=None):
+    """
+    Return (plant, controller) of ``strategy`` from ``values``.
+
+    ``record``, a GroundMotion, replaces the one ``excitation`` names
+    (:func:`builders.ground_motion`).
+    """
+    plant = builders.build_plant(values, dt, record)
     v_max = plant.damper.v_max
     if strategy in ('none', 'passive-off'):
         return plant, ConstantVoltage(0.0)

@@ -1,0 +1,87 @@
+"""
+``mrac study FILE.yaml``: run a study and write its table, summary and figures.
+
+Writes ``DIR/results.parquet`` and ``DIR/results.csv`` (one row per run: labels, every
+parameter, the raw measures and the criteria), ``DIR/summary.md`` and ``DIR/figures/``; DIR
+is ``--out`` or the study file's ``out``. Exit 0 when every run finished, 1 when some failed
+(they are listed in the summary), 2 for a bad study file, 130 on Ctrl-C (the finished runs
+are kept: the same command goes on from there).
+"""
+
+import os
+import sys
+
+from mr_adaptive_control.core.validation import ConfigError
+from mr_adaptive_control.study import engine, report, store as store_mod
+from mr_adaptive_control.study.criteria import criterion_names
+from mr_adaptive_control.study.spec import load_study, REFERENCE
+
+
+def register(sub):
+    """Add the ``study`` subcommand to the ``mrac`` subparsers ``sub``."""
+    study = sub.add_parser('study', help='run a study file (records x strategies x dampers x '
+                           'variants) serially or on Dask; results, summary and figures')
+    study.add_argument('file', help='the study file (YAML; see mr_adaptive_control/study/'
+                       'spec.py and config/robustness_study.yaml)')
+    study.add_argument('--out', help="output folder (default: the study file's out:)")
+    study.add_argument('--scheduler', metavar='ADDRESS',
+                       help='run on this Dask scheduler (e.g. tcp://host:8786) instead of a '
+                       'local cluster')
+    study.add_argument('--workers', type=int, metavar='N',
+                       help='worker processes of the local cluster (default: one per core); '
+                       '0 runs serially in this process, without Dask')
+    study.add_argument('--bags', metavar='DIR', help="also record every run as a rosbag2 bag "
+                       "in DIR (on the machine that computes it)")
+    study.set_defaults(func=main)
+
+
+def main(args, stream=sys.stderr):
+    """Run the study of ``args``; return the exit code."""
+    if args.workers is not None and args.workers < 0:
+        raise ConfigError(f'--workers must be >= 0, got {args.workers}')
+    if args.workers is not None and args.scheduler:
+        raise ConfigError('--workers is for the local cluster; with --scheduler the cluster '
+                          'has the workers it has')
+    study = load_study(args.file)
+    out = args.out or study.out
+    outcome = run(study, out, scheduler=args.scheduler, workers=args.workers,
+                  bag_dir=args.bags, stream=stream)
+    print(f'results: {os.path.join(out, "results.parquet")}, summary: '
+          f'{os.path.join(out, "summary.md")}')
+    return 0 if not outcome['failed'] else 1
+
+
+def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=sys.stderr):
+    """
+    Run what ``study`` still lacks in ``out`` and write its outputs; return the counts.
+
+    Returns {'runs', 'computed', 'failed', 'rows'} (``rows``: the table's rows as dicts).
+    """
+    specs = study.runs()
+    results = store_mod.ResultStore(out)
+    todo = [s for s in specs if not results.finished(s.key)]
+    records = {r.name: r for r in study.records}
+    progress = engine.Progress(len(todo), stream)
+    try:
+        if not todo:
+            pass
+        elif workers == 0:
+            engine.run_serially(todo, records, results, study.story_heights, bag_dir, progress)
+        else:
+            with engine.dask_client(scheduler, workers) as client:
+                engine.run_on_dask(todo, records, results, study.story_heights, client,
+                                   bag_dir, progress)
+    except KeyboardInterrupt:
+        progress.close(f'interrupted: {len(specs) - len(todo) + progress.done} of '
+                       f'{len(specs)} runs are saved in {out}; the same command goes on')
+        raise
+    rows = list(results.rows(specs, len(study.story_heights)))
+    failed = [r for r in rows if r['error'] is not None]
+    progress.close(f'{len(specs)} runs: {len(todo)} computed ({progress.rate():.1f} runs/s),'
+                   f' {len(specs) - len(todo)} already done, {len(failed)} failed')
+    store_mod.write_tables(rows, out)
+    names = criterion_names(len(study.story_heights))
+    shown = [r for r in rows if r['strategy'] != REFERENCE]
+    report.write_summary(shown, names, os.path.join(out, 'summary.md'), study.title)
+    report.write_figures(shown, names, os.path.join(out, 'figures'))
+    return {'runs': len(specs), 'computed': len(todo), 'failed': failed, 'rows': rows}

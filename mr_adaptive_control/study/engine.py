@@ -1,0 +1,151 @@
+"""
+Running a study's runs: serially in this process, or on Dask (a local cluster or a given one).
+
+On Dask every run is one task with the run's key as its Dask key; a task holds its RunSpec
+and its ground motion, so workers need only the package, no shared file system. At most
+:data:`IN_FLIGHT_PER_WORKER` tasks per worker thread are submitted at a time and results are
+saved as they come (:class:`store.ResultStore`), so the client's memory does not grow with the
+number of runs. A worker that dies takes its tasks with it; the scheduler gives them to
+another worker (Dask's ``distributed.scheduler.allowed-failures`` times). Results depend on the
+RunSpec alone, so any number of workers, in any order, gives the same table.
+"""
+
+import contextlib
+import logging
+import os
+import sys
+import time
+
+from mr_adaptive_control.study.runs import execute
+
+#: Tasks submitted per worker thread at a time: enough to keep every worker busy.
+IN_FLIGHT_PER_WORKER = 4
+#: Seconds between two saves of the results (and at most this much work is lost to SIGKILL).
+SAVE_EVERY = 2.0
+
+
+class Progress:
+    """A one-line progress report: runs done, runs/s, ETA; a summary line at the end."""
+
+    def __init__(self, total, stream=sys.stderr, every=None):
+        self.total, self.stream = total, stream
+        self.tty = getattr(stream, 'isatty', lambda: False)()
+        self.every = every if every is not None else (0.2 if self.tty else 10.0)
+        self.done = self.failed = 0
+        self.started = self._shown = time.monotonic()
+
+    def update(self, failed):
+        """Count one finished run (``failed`` if it raised) and redraw when it is time."""
+        self.done += 1
+        self.failed += bool(failed)
+        now = time.monotonic()
+        if now - self._shown >= self.every or self.done == self.total:
+            self._shown = now
+            self._show(self.line(), final=False)
+
+    def rate(self):
+        """Return the runs finished per second so far."""
+        return self.done / max(time.monotonic() - self.started, 1e-9)
+
+    def line(self):
+        """Return the progress line."""
+        rate = self.rate()
+        left = (self.total - self.done) / rate if rate > 0 else float('inf')
+        width = 24
+        filled = int(width * self.done / self.total) if self.total else width
+        eta = time.strftime('%H:%M:%S', time.gmtime(left)) if left < 86400 * 30 else '-'
+        failed = f', {self.failed} failed' if self.failed else ''
+        return (f'[{"#" * filled}{"." * (width - filled)}] {self.done}/{self.total} runs'
+                f'{failed}  {rate:.1f} runs/s  ETA {eta}')
+
+    def _show(self, text, final):
+        end = '\n' if final or not self.tty else ''
+        self.stream.write(('\r' if self.tty else '') + text + end)
+        self.stream.flush()
+
+    def close(self, summary):
+        """End the progress line and print ``summary``."""
+        if self.tty and self.done:
+            self.stream.write('\n')
+        self._show(summary, final=True)
+
+
+def run_serially(specs, records, store, story_heights, bag_dir=None, progress=None):
+    """Compute ``specs`` one after the other in this process, saving each result."""
+    saved = time.monotonic()
+    try:
+        for spec in specs:
+            outcome = execute(spec, records[spec.record].motion, story_heights, bag_dir)
+            store.add(spec, outcome)
+            if progress is not None:
+                progress.update(outcome['error'] is not None)
+            if time.monotonic() - saved >= SAVE_EVERY:
+                store.flush()
+                saved = time.monotonic()
+    finally:
+        store.flush()
+
+
+def run_on_dask(specs, records, store, story_heights, client, bag_dir=None, progress=None):
+    """Compute ``specs`` on the Dask cluster of ``client``, saving results as they come."""
+    from distributed import as_completed
+    threads = max(1, sum(client.nthreads().values()))
+    todo = iter(specs)
+    by_key = {}
+
+    def submit():
+        spec = next(todo, None)
+        if spec is None:
+            return None
+        by_key[spec.key] = spec
+        return client.submit(execute, spec, records[spec.record].motion, story_heights,
+                             bag_dir, key=f'mrac-run-{spec.key}', pure=False)
+
+    first = [f for f in (submit() for _ in range(IN_FLIGHT_PER_WORKER * threads)) if f]
+    running = as_completed(first)
+    saved = time.monotonic()
+    try:
+        for future in running:
+            spec = by_key.pop(future.key[len('mrac-run-'):])
+            outcome = _outcome(future, spec)
+            future.release()
+            store.add(spec, outcome)
+            if progress is not None:
+                progress.update(outcome['error'] is not None)
+            following = submit()
+            if following is not None:
+                running.add(following)
+            if time.monotonic() - saved >= SAVE_EVERY:
+                store.flush()
+                saved = time.monotonic()
+    finally:
+        store.flush()
+
+
+def _outcome(future, spec):
+    """Return the task's outcome; a task Dask gave up on (e.g. its workers died) is an error."""
+    try:
+        return future.result()
+    except Exception as exc:        # the task, not the run, failed: record it, go on
+        return {'key': spec.key, 'measures': None, 'seconds': 0.0,
+                'error': f'{type(exc).__name__} on Dask: {exc}'}
+
+
+@contextlib.contextmanager
+def dask_client(scheduler=None, workers=None):
+    """
+    Yield a distributed Client: of the scheduler at ``scheduler``, or of a local cluster.
+
+    The local cluster has ``workers`` worker processes (default: one per core) of one thread
+    each: the runs are compiled numba loops that hold the GIL.
+    """
+    from distributed import Client, LocalCluster
+    if scheduler is not None:
+        with Client(scheduler, timeout='20s') as client:
+            yield client
+        return
+    count = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+            Client(cluster) as client:
+        yield client
