@@ -29,6 +29,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', sorted(glob('config/*.yaml'))),
+        ('share/' + package_name + '/config/studies', sorted(glob('config/studies/*.yaml'))),
         # environment hook named in colcon.pkg: sourcing install/setup.bash puts
         # lib/mr_adaptive_control (mrac and the node executables) on PATH
         ('share/' + package_name + '/hook', sorted(glob('hook/*'))),

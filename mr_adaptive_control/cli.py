@@ -8,6 +8,7 @@ Errors print one line on stderr and exit with code 2.
 """
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -19,14 +20,14 @@ import numpy as np
 from mr_adaptive_control import params, strategies
 from mr_adaptive_control.bag import commands as bag_commands
 from mr_adaptive_control.core import metrics as met
-from mr_adaptive_control.core.reference import prior_box, structure_theta
-from mr_adaptive_control.core.structure import PAPER_DAMPING, PAPER_MASSES, PAPER_STIFFNESS
 from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.scenario import DEFAULT_CONTROL_START, DEFAULT_TIME_SCALE
 from mr_adaptive_control.scenario import run_scenario, scenario_overrides
 from mr_adaptive_control.strategies import STRATEGIES
 from mr_adaptive_control.study import command as study_command
+from mr_adaptive_control.study.records import load_records
+from mr_adaptive_control.study.spec import load_study
 
 
 def _scenario_overrides(args):
@@ -194,64 +195,37 @@ def _plot_frf(path, building, rows):
     fig.savefig(path, dpi=120)
 
 
-#: Plant/model mismatch variants of the robustness table: (label, options changed).
-ROBUSTNESS_VARIANTS = (
-    ('nominal', {}),
-    ('Spencer damper', {'damper': 'spencer'}),
-    ('k, c, m +30 %', {'structure_error': 0.3}),
-    ('k, c, m -30 %', {'structure_error': -0.3}),
-    ('noise 1 % of peak', {'noise': 0.01}),
-    ('delay 3 samples', {'voltage_delay': 3}),
-    ('5 % of voltages lost', {'voltage_drop': 0.05}),
-)
-
-
 def cmd_robustness(args):
     """
-    Record the robustness sweep as bags, then print the table read back from them.
+    Run the shipped robustness study (config/studies/robustness.yaml); print its table.
 
-    Records x mismatch variants x strategies (and the uncontrolled run of each record and
-    variant) run offline and are written to ``--out`` (one bag each, see
-    :mod:`mr_adaptive_control.bag.robustness`); ``--from-bags DIR`` skips the runs and
-    tabulates the bags already in DIR.
+    ``--duration``, ``--strategies`` and ``--record`` change the study; ``--from-bags DIR``
+    runs nothing and tabulates the bags a ``--bags DIR`` run recorded.
     """
-    # here, not at the top: writing robustness bags takes the contract (rclpy)
-    from mr_adaptive_control.bag import robustness
-    bag_dir = args.from_bags or os.path.join(args.out, 'bags')
-    if not args.from_bags:
-        if os.path.isdir(bag_dir) and os.listdir(bag_dir):
-            raise ConfigError(f'{bag_dir} is not empty: give another --out, or tabulate it '
-                              f'with --from-bags {bag_dir}')
-        records = [('El Centro x5', {'excitation': 'el-centro',
-                                     'time_scale': DEFAULT_TIME_SCALE}),
-                   ('Kanai-Tajimi', {'excitation': 'kanai-tajimi', 'time_scale': 1.0})]
-        for path in args.record or ():
-            records.append((os.path.basename(path), {'excitation': path,
-                                                     'time_scale': args.time_scale}))
-        index = 0
-        for record, record_opts in records:
-            for variant, changes in ROBUSTNESS_VARIANTS:
-                opts = argparse.Namespace(**vars(args))
-                for key, value in {**record_opts, **changes}.items():
-                    setattr(opts, key, value)
-                overrides = _scenario_overrides(opts)
-                for strategy in ['none'] + list(args.strategies):
-                    values = strategies.scenario_values(strategy, **overrides)
-                    _, result, _ = run_scenario(strategy, overrides, args.duration)
-                    robustness.record_run(result, values, strategy, bag_dir, record, variant,
-                                          index)
-                    index += 1
-        print(f'{index} runs recorded in {bag_dir}')
-    elif not os.path.isdir(bag_dir):
-        raise ConfigError(f'--from-bags {bag_dir}: no such directory')
-    try:
-        table = robustness.table_from_bags(bag_dir)
-    except robustness.BagError as exc:
-        raise ConfigError(str(exc)) from None
+    if args.from_bags:
+        # here, not at the top: reading bags loads rosbags, which only --from-bags needs
+        from mr_adaptive_control.bag import robustness
+        if not os.path.isdir(args.from_bags):
+            raise ConfigError(f'--from-bags {args.from_bags}: no such directory')
+        try:
+            table = robustness.table_from_bags(args.from_bags)
+        except robustness.BagError as exc:
+            raise ConfigError(str(exc)) from None
+        source = f'the bags in {args.from_bags}'
+    else:
+        study = load_study('robustness')
+        extra = load_records([{'source': path, 'time_scale': args.time_scale}
+                              for path in args.record], 1.0, os.getcwd()) if args.record else []
+        study = dataclasses.replace(study, strategies=list(args.strategies),
+                                    duration=args.duration or 0.0,
+                                    records=study.records + extra)
+        outcome = study_command.run(study, args.out, scheduler=args.scheduler,
+                                    workers=args.workers, bag_dir=args.bags)
+        table = [_robustness_row(row) for row in outcome['rows'] if row['strategy'] != 'none']
+        source = f'{len(outcome["rows"])} runs of the robustness study in {args.out}'
     head = ('record', 'variant', 'strategy', 'peak accel / uncontrolled 1/2/3',
             'peak drift 1 / uncontrolled', 'RMS(f-fc)/RMS(fc)', 'peak |fc| (N)')
-    print(f'read back from the {len(table)} controlled bags and their uncontrolled '
-          f'references in {bag_dir}:')
+    print(f'{len(table)} rows, from {source}:')
     print('| ' + ' | '.join(head) + ' |')
     print('|' + '---|' * len(head))
     for row in table:
@@ -266,6 +240,21 @@ def cmd_robustness(args):
         json.dump(table, handle, indent=2)
     print(f'results: {path}')
     return 0
+
+
+def _robustness_row(row):
+    """Return the robustness table's row of a study result row."""
+    floors = sorted(k for k in row if k.startswith('peak_accel_ratio_'))
+    return {'record': row['record'], 'variant': row['variant'], 'strategy': row['strategy'],
+            'peak_accel_ratio': [row[k] for k in floors],
+            'peak_drift_ratio': row['peak_drift_ratio_1'],
+            'force_tracking_nrmse': _finite(row['tracking_error']),
+            'peak_force_command': _finite(row['measure.peak_command'])}
+
+
+def _finite(value):
+    """Return ``value``, or None where it is undefined (NaN)."""
+    return None if value is None or math.isnan(value) else value
 
 
 def cmd_bench(args):
@@ -366,15 +355,21 @@ def build_parser():
                                                           'adaptive'])
     frf.add_argument('--plot', help='write a PNG figure here')
     frf.set_defaults(func=cmd_frf)
-    robust = sub.add_parser('robustness', help='robustness table: records x mismatch x '
+    robust = sub.add_parser('robustness', help='the robustness study: records x mismatch x '
                             'strategies, ratios to uncontrolled')
-    _add_scenario_options(robust)
+    robust.add_argument('--duration', type=float, default=None,
+                        help="simulated seconds per run (default: each record's length + 1 s)")
     robust.add_argument('--record', nargs='*', help='further records (PEER .AT2 or CSV)')
+    robust.add_argument('--time-scale', type=float, default=1.0,
+                        help='play the --record files this many times faster (default 1)')
     robust.add_argument('--strategies', nargs='+', default=['adaptive', 'lqg', 'passive-on'])
     robust.add_argument('--out', default='out/robustness',
-                        help='directory for the bags (bags/) and robustness.json')
+                        help='directory for the results (as mrac study) and robustness.json')
+    robust.add_argument('--workers', type=int, metavar='N', help='as for mrac study')
+    robust.add_argument('--scheduler', metavar='ADDRESS', help='as for mrac study')
+    robust.add_argument('--bags', metavar='DIR', help='also record every run as a bag in DIR')
     robust.add_argument('--from-bags', metavar='DIR',
-                        help='tabulate the robustness bags in DIR instead of running')
+                        help='tabulate the bags of a --bags run instead of running')
     robust.set_defaults(func=cmd_robustness)
     bench = sub.add_parser('bench', help='benchmarks (prints a table, writes JSON)')
     bench.add_argument('--output', default='bench-results.json')

@@ -1,18 +1,15 @@
 """
-``mrac robustness``: the robustness table, computed from recorded run bags.
+``mrac robustness --from-bags DIR``: the robustness table, computed from recorded run bags.
 
-Every run of the sweep (records x mismatch variants x strategies, plus the uncontrolled
-structure of each record and variant) is recorded as a rosbag2 MCAP bag of the topics the
-table needs (``/structure/state``, ``/structure/acceleration``, ``/damper/force``,
-``/damper/force_command``); the bag's custom data names its record and variant
-(``robustness.record``, ``robustness.variant``) beside the usual strategy and run
-parameters. The table is then read back from the bags alone: per-floor peak absolute
-acceleration and peak floor-1 drift as ratios to the uncontrolled bag of the same record and
-variant, RMS(f - f_c) / RMS(f_c) over the samples where both were recorded, and peak |f_c|.
-``table_from_bags`` works on any directory of such bags (e.g. ``mrac robustness --from-bags
-out/robustness``), whatever recorded them. Payloads are decoded with the package's CDR
-decoders (checked byte for byte against rclpy in ``test/test_topics.py``; the rosbags-based
-``bag.series`` is ~10x slower on the sweep's millions of messages).
+A study run with ``--bags DIR`` (``mrac study``, ``mrac robustness``) records each run as a
+rosbag2 MCAP bag whose custom data holds the run's labels (``study.record``,
+``study.variant``, ``study.strategy``, ``study.key`` and ``study.reference``, the key of the
+uncontrolled run it is normalised by). The table is then read back from the bags alone:
+per-floor peak absolute acceleration and peak floor-1 drift as ratios to the uncontrolled
+bag, RMS(f - f_c) / RMS(f_c) over the samples where both were recorded, and peak |f_c|, the
+same figures the study computes from the runs themselves. Payloads are decoded with the
+package's CDR decoders (checked byte for byte against rclpy in ``test/test_topics.py``; the
+rosbags-based ``bag.series`` is ~10x slower on millions of messages).
 """
 
 import os
@@ -20,15 +17,13 @@ import os
 import numpy as np
 
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.bag.offline import write_run_bag
 from mr_adaptive_control.bag.reader import BagError, open_bag
 
 #: Topics a robustness bag records.
 TOPICS = (T.STRUCTURE_STATE.name, T.STRUCTURE_ACCELERATION.name, T.DAMPER_FORCE.name,
           T.FORCE_COMMAND.name)
-RECORD_KEY = 'robustness.record'
-VARIANT_KEY = 'robustness.variant'
-REFERENCE = 'none'
+#: The custom data a study writes into each run's bag (study.runs).
+LABELS = ('study.record', 'study.variant', 'study.strategy', 'study.key', 'study.reference')
 
 
 def _read(path):
@@ -69,13 +64,13 @@ def _tracking(series):
 
 
 def _summary(path):
-    """Return (record, variant, strategy, peak accelerations, peak drift, tracking, peak fc)."""
+    """Return (labels, peak accelerations, peak drift, tracking, peak fc) of one bag."""
     data, series = _read(path)
-    record, variant = data.get(RECORD_KEY), data.get(VARIANT_KEY)
-    if record is None or variant is None:
-        raise BagError(f'{path}: not a robustness bag (no {RECORD_KEY} / {VARIANT_KEY} in its '
-                       'custom data)')
-    return (record, variant, data.get('strategy')) + _peaks(series) + _tracking(series)
+    missing = [key for key in LABELS if key not in data]
+    if missing:
+        raise BagError(f'{path}: not a study bag (no {missing[0]} in its custom data)')
+    labels = {key[len('study.'):]: data[key] for key in LABELS}
+    return (labels,) + _peaks(series) + _tracking(series)
 
 
 def table_from_bags(directory):
@@ -83,37 +78,31 @@ def table_from_bags(directory):
     Return the robustness rows of the bags in ``directory`` (one sub-directory per bag).
 
     Rows (dicts) in the order the bags' names sort, without the uncontrolled reference runs;
-    a bag whose record and variant have no uncontrolled bag raises BagError. Each bag is
-    read once and reduced to its peaks before the next one is read.
+    a bag whose reference run has no bag raises BagError. Each bag is read once and reduced
+    to its peaks before the next one is read.
     """
     runs = {}
     for name in sorted(os.listdir(directory)):
         path = os.path.join(directory, name)
         if os.path.isdir(path):
-            record, variant, strategy, *figures = _summary(path)
-            runs[((record, variant), strategy)] = (path, figures)
+            labels, *figures = _summary(path)
+            runs[labels['key']] = (path, labels, figures)
     rows = []
-    for (key, strategy), (path, (acc, drift, tracking, peak_fc)) in runs.items():
-        if strategy == REFERENCE:
+    for path, labels, (acc, drift, tracking, peak_fc) in runs.values():
+        if labels['key'] == labels['reference']:
             continue
-        if (key, REFERENCE) not in runs:
-            raise BagError(f'{path}: no uncontrolled ({REFERENCE}) bag for record {key[0]!r}, '
-                           f'variant {key[1]!r}')
-        acc_ref, drift_ref = runs[(key, REFERENCE)][1][:2]
+        if labels['reference'] not in runs:
+            raise BagError(f'{path}: the bag of its uncontrolled run ({labels["reference"]}) '
+                           f'is not in {directory}')
+        reference_path, _, (acc_ref, drift_ref, *_) = runs[labels['reference']]
         if not (np.all(np.asarray(acc_ref) > 0.0) and drift_ref > 0.0):
-            raise BagError(f'{runs[(key, REFERENCE)][0]}: the uncontrolled structure did not '
-                           f'move (peak acceleration or drift 0), so no ratio exists: does the '
-                           f'run end before the record {key[0]!r} starts?')
-        rows.append({'record': key[0], 'variant': key[1], 'strategy': strategy,
+            raise BagError(f'{reference_path}: the uncontrolled structure did not move (peak '
+                           'acceleration or drift 0), so no ratio exists: does the run end '
+                           'before the record starts?')
+        rows.append({'record': labels['record'], 'variant': labels['variant'],
+                     'strategy': labels['strategy'],
                      'peak_accel_ratio': (acc / acc_ref).tolist(),
                      'peak_drift_ratio': drift / drift_ref,
                      'force_tracking_nrmse': tracking, 'peak_force_command': peak_fc,
                      'bag': path})
     return rows
-
-
-def record_run(result, values, strategy, out_dir, record, variant, index):
-    """Write one sweep run as a robustness bag in ``out_dir``; return its path."""
-    name = f'{index:03d}-{strategy}'
-    return write_run_bag(result, values, strategy, out_dir, name=name, topics=TOPICS,
-                         custom_data={RECORD_KEY: record, VARIANT_KEY: variant})

@@ -30,8 +30,8 @@ def register(sub):
     study.add_argument('--workers', type=int, metavar='N',
                        help='worker processes of the local cluster (default: one per core); '
                        '0 runs serially in this process, without Dask')
-    study.add_argument('--bags', metavar='DIR', help="also record every run as a rosbag2 bag "
-                       "in DIR (on the machine that computes it)")
+    study.add_argument('--bags', metavar='DIR', help='also record every run as a rosbag2 bag '
+                       'in DIR (on the machine that computes it)')
     study.set_defaults(func=main)
 
 

@@ -168,8 +168,35 @@ class Study:
         return next(r for r in self.records if r.name == name)
 
 
-def load_study(path):
-    """Read and check the study file at ``path``; return a Study."""
+def study_path(name):
+    """
+    Return the path of the study file ``name``: a file, or a shipped study's name.
+
+    The shipped studies are ``config/studies/<name>.yaml``: installed in the package's share
+    directory, or in the source tree beside the package.
+    """
+    if os.path.exists(name) or name.endswith(('.yaml', '.yml')) or os.sep in name:
+        return name
+    folders = [os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                            os.pardir, 'config', 'studies')]
+    try:
+        # here, not at the top: the ament index is there only in a ROS install
+        from ament_index_python.packages import get_package_share_directory
+        folders.insert(0, os.path.join(get_package_share_directory('mr_adaptive_control'),
+                                       'config', 'studies'))
+    except (ImportError, LookupError, ValueError, OSError):
+        pass
+    for folder in folders:
+        path = os.path.join(folder, name + '.yaml')
+        if os.path.isfile(path):
+            return os.path.normpath(path)
+    raise ConfigError(f'{name}: no such study file, and no shipped study of that name '
+                      f'(config/studies/*.yaml)')
+
+
+def load_study(name):
+    """Read and check the study file ``name`` (a path or a shipped study's name)."""
+    path = study_path(name)
     try:
         with open(path) as handle:
             data = yaml.safe_load(handle)
