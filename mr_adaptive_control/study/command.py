@@ -35,7 +35,7 @@ def register(sub):
     study.set_defaults(func=main)
 
 
-def main(args, stream=sys.stderr):
+def main(args):
     """Run the study of ``args``; return the exit code."""
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f'--workers must be >= 0, got {args.workers}')
@@ -45,13 +45,13 @@ def main(args, stream=sys.stderr):
     study = load_study(args.file)
     out = args.out or study.out
     outcome = run(study, out, scheduler=args.scheduler, workers=args.workers,
-                  bag_dir=args.bags, stream=stream)
+                  bag_dir=args.bags)
     print(f'results: {os.path.join(out, "results.parquet")}, summary: '
           f'{os.path.join(out, "summary.md")}')
     return 0 if not outcome['failed'] else 1
 
 
-def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=sys.stderr):
+def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=None):
     """
     Run what ``study`` still lacks in ``out`` and write its outputs; return the counts.
 
@@ -61,7 +61,7 @@ def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=sys.stder
     results = store_mod.ResultStore(out)
     todo = [s for s in specs if not results.finished(s.key)]
     records = {r.name: r for r in study.records}
-    progress = engine.Progress(len(todo), stream)
+    progress = engine.Progress(len(todo), stream or sys.stderr)
     try:
         if not todo:
             pass

@@ -1,0 +1,310 @@
+"""
+``mrac study``: the same table serially and on Dask, on a real scheduler that loses a worker,
+after a SIGKILL, and one clear line for each kind of bad study file.
+"""
+
+import dataclasses
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from mr_adaptive_control import cli
+from mr_adaptive_control.core.validation import ConfigError
+from mr_adaptive_control.study import command, store
+from mr_adaptive_control.study.spec import load_study, parse_study
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: A small study that takes every path of a run: the compiled loop (nominal), the Python loop
+#: (sensor noise), a faulty voltage link, two amplitudes and two strategies with a force law.
+SMALL = {
+    'title': 'small',
+    'records': [{'source': 'el-centro', 'time_scale': 5.0},
+                {'source': 'kanai-tajimi', 'count': 2, 'duration': 4.0}],
+    'duration': 2.5,
+    'amplitudes': [0.5, 1.0],
+    'strategies': ['adaptive', 'lqg', 'passive-on'],
+    'variants': {'nominal': {}, 'noise 1 %': {'noise': 0.01},
+                 'delay 2 samples': {'voltage_delay': 2}},
+}
+
+
+def _write(path, data):
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+def _same(a, b):
+    """Whether two table values are equal, bit for bit (NaN equals NaN)."""
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b and type(a) is type(b)
+
+
+def _table(out):
+    return pq.read_table(os.path.join(out, 'results.parquet')).to_pylist()
+
+
+def _assert_same_table(a, b):
+    assert len(a) == len(b)
+    for row_a, row_b in zip(a, b):
+        assert row_a.keys() == row_b.keys()
+        different = [k for k in row_a if not _same(row_a[k], row_b[k])]
+        assert not different, (row_a['index'], different)
+
+
+def _study_env():
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([REPO] + [p for p in env.get('PYTHONPATH', '')
+                                                  .split(os.pathsep) if p])
+    return env
+
+
+@pytest.fixture(scope='module')
+def serial(tmp_path_factory):
+    folder = tmp_path_factory.mktemp('serial')
+    study = load_study(_write(folder / 'small.yaml', SMALL))
+    outcome = command.run(study, str(folder / 'out'), workers=0)
+    return study, str(folder / 'out'), outcome
+
+
+def test_the_study_has_every_run_and_shares_references(serial):
+    study, out, outcome = serial
+    rows = _table(out)
+    controlled = [r for r in rows if r['strategy'] != 'none']
+    assert len(controlled) == 3 * 2 * 3 * 3             # records x amplitudes x variants x 3
+    # noise and voltage faults cannot move an uncontrolled structure: one reference per
+    # record and amplitude
+    assert len(rows) - len(controlled) == 3 * 2
+    assert not outcome['failed'] and outcome['computed'] == len(rows)
+    by_key = {r['key']: r for r in rows}
+    for row in controlled:
+        reference = by_key[row['reference']]
+        assert (reference['record'], reference['amplitude']) == (row['record'],
+                                                                  row['amplitude'])
+        expected = row['measure.peak_accel_1'] / reference['measure.peak_accel_1']
+        assert row['peak_accel_ratio_1'] == expected
+    assert {r['record'] for r in rows} == {'El Centro', 'Kanai-Tajimi seed 0',
+                                           'Kanai-Tajimi seed 1'}
+    # every parameter is in the table; the CSV has the same rows
+    assert rows[1]['param.inverse.delta'] > 0.0
+    with open(os.path.join(out, 'results.csv')) as handle:
+        assert sum(1 for _ in handle) == len(rows) + 1
+    assert os.path.getsize(os.path.join(out, 'summary.md')) > 1000
+    assert any(name.endswith('_vs_amplitude.png') for name in os.listdir(
+        os.path.join(out, 'figures')))
+
+
+def test_two_local_workers_give_the_serial_table_bit_for_bit(serial, tmp_path):
+    study, out, _ = serial
+    outcome = command.run(study, str(tmp_path / 'dask'), workers=2)
+    assert outcome['computed'] == outcome['runs'] and not outcome['failed']
+    _assert_same_table(_table(out), _table(str(tmp_path / 'dask')))
+
+
+def test_a_finished_study_computes_nothing_again(serial):
+    study, out, _ = serial
+    before = _table(out)
+    outcome = command.run(study, out, workers=0)
+    assert outcome['computed'] == 0
+    _assert_same_table(before, _table(out))
+
+
+def _start(args, log):
+    return subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=_study_env(),
+                            start_new_session=True)
+
+
+def _wait_for(condition, seconds, what):
+    deadline = time.monotonic() + seconds
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f'timed out after {seconds} s waiting for {what}')
+        time.sleep(0.1)
+
+
+def _finish(process):
+    if process.poll() is None:
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+
+
+def _saved_runs(out):
+    parts = os.path.join(out, 'runs')
+    if not os.path.isdir(parts):
+        return 0
+    return sum(pq.read_metadata(os.path.join(parts, name)).num_rows
+               for name in os.listdir(parts) if name.endswith('.parquet'))
+
+
+#: A study long enough to lose a worker in the middle: 60 runs of 6 s.
+LONG = {'title': 'long', 'records': [{'source': 'el-centro', 'time_scale': 5.0}],
+        'duration': 6.0, 'amplitudes': [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
+        'strategies': ['adaptive', 'lqg', 'passive-on'],
+        'variants': {'nominal': {}, 'delay 1 sample': {'voltage_delay': 1}}}
+
+
+@pytest.mark.slow
+def test_a_real_scheduler_finishes_the_study_when_a_worker_is_killed(tmp_path):
+    file = _write(tmp_path / 'long.yaml', LONG)
+    address_file = tmp_path / 'scheduler.json'
+    dask = [os.path.join(os.path.dirname(sys.executable), 'dask')]
+    processes = []
+    logs = open(tmp_path / 'cluster.log', 'w')
+    try:
+        processes.append(_start(dask + ['scheduler', '--host', '127.0.0.1', '--port', '0',
+                                        '--no-dashboard', '--scheduler-file',
+                                        str(address_file)], logs))
+        _wait_for(address_file.exists, 30, 'the scheduler file')
+        for _ in range(2):      # no nanny: a killed worker stays dead
+            processes.append(_start(dask + ['worker', '--scheduler-file', str(address_file),
+                                            '--nthreads', '1', '--no-nanny', '--no-dashboard',
+                                            '--host', '127.0.0.1'], logs))
+        with open(address_file) as handle:
+            address = yaml.safe_load(handle)['address']
+        out = str(tmp_path / 'out')
+        study = subprocess.Popen(
+            [sys.executable, '-m', 'mr_adaptive_control', 'study', file, '--out', out,
+             '--scheduler', address], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            env=_study_env(), text=True, start_new_session=True)
+        processes.append(study)
+        _wait_for(lambda: _saved_runs(out) > 0, 60, 'the first saved results')
+        saved_when_killed = _saved_runs(out)
+        os.kill(processes[1].pid, signal.SIGKILL)
+        output, _ = study.communicate(timeout=180)
+        assert study.returncode == 0, output
+    finally:
+        for process in processes:
+            _finish(process)
+        logs.close()
+    rows = _table(out)
+    total = len(load_study(file).runs())
+    assert saved_when_killed < total, 'the worker was killed after the study had ended'
+    assert len(rows) == total and all(r['error'] is None for r in rows)
+    assert re.search(rf'{total} runs: {total} computed', output)
+
+
+@pytest.mark.slow
+def test_after_sigkill_the_same_command_computes_only_the_missing_runs(tmp_path):
+    file = _write(tmp_path / 'long.yaml', LONG)
+    out = str(tmp_path / 'out')
+    args = [sys.executable, '-m', 'mr_adaptive_control', 'study', file, '--out', out,
+            '--workers', '0']
+    with open(tmp_path / 'first.log', 'w') as log:
+        first = _start(args, log)
+        try:
+            _wait_for(lambda: _saved_runs(out) > 0, 60, 'the first saved results')
+            os.killpg(first.pid, signal.SIGKILL)
+        finally:
+            _finish(first)
+    saved = _saved_runs(out)
+    total = len(load_study(file).runs())
+    assert 0 < saved < total
+    assert not os.path.exists(os.path.join(out, 'results.parquet'))
+    outcome = command.run(load_study(file), out, workers=0)
+    assert outcome['computed'] == total - saved
+    assert len(_table(out)) == total and not outcome['failed']
+
+
+def test_a_table_being_written_when_the_study_stops_leaves_the_old_one(serial, tmp_path,
+                                                                        monkeypatch):
+    _, out, _ = serial
+    before = _table(out)
+    rows = list(before) * 3
+
+    def chunks(rows, size):         # stops after the first row group, as a kill would
+        yield rows[:size]
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(store, '_chunks', chunks)
+    with pytest.raises(KeyboardInterrupt):
+        store.write_tables(rows, out)
+    _assert_same_table(before, _table(out))
+
+
+def test_a_failing_run_is_recorded_and_the_study_goes_on(tmp_path, capsys):
+    # an LQG design the 3-floor structure cannot have fails the LQG runs, not the study
+    data = dict(SMALL, amplitudes=[1.0], records=SMALL['records'][:1],
+                variants={'nominal': {}, 'broken': {'lqg.measured_floors': [4]}})
+    code = cli.main(['study', _write(tmp_path / 'failing.yaml', data), '--out',
+                     str(tmp_path / 'out'), '--workers', '0'])
+    rows = _table(str(tmp_path / 'out'))
+    failed = [r for r in rows if r['error'] is not None]
+    assert code == 1
+    assert {r['variant'] for r in failed} == {'broken'}
+    assert all(r['strategy'] == 'lqg' for r in failed)
+    assert all(math.isnan(r['J_peak_accel']) for r in failed)
+    assert 'failed' in capsys.readouterr().err
+    with open(tmp_path / 'out' / 'summary.md') as handle:
+        assert 'broken' in handle.read()
+
+
+def _at2(path, npts_line='NPTS=  3, DT=   .0100 SEC', body='0.1 0.2 0.3'):
+    path.write_text('PEER NGA\nevent\nACCELERATION TIME SERIES IN UNITS OF G\n'
+                    f'{npts_line}\n{body}\n')
+    return path
+
+
+@pytest.mark.parametrize('change, message', [
+    ({'strategies': ['adaptive', 'fuzzy']}, r'strategies\[1\]: must be one of .*fuzzy'),
+    ({'records': ['missing.AT2']}, r'records\[0\]: no such record file, directory or name'),
+    ({'records': ['bad.AT2']}, r'records\[0\]: .*bad.AT2: line 4: expected "NPTS= n'),
+    ({'amplitudes': [1.0, -0.5]}, r'amplitudes\[1\]: must be a number > 0, got -0.5'),
+    ({'parameters': {'inverse.deltaa': 1.0}}, r'parameters.inverse.deltaa: not a parameter'),
+    ({'variants': {'v': {'nosie': 0.01}}}, r'variants.v.nosie: not a variant key .*noise'),
+    ({'variants': {'v': {'noise': 2.0}}}, r'variants.v.noise: must be a number in \[0, 1\)'),
+    ({'recrods': []}, r'recrods: unknown key'),
+    ({'parameters': {'inverse.delta': -1.0}}, r'parameters: inverse.delta must be'),
+    ({'records': ['*.nothing']}, r'records\[0\]: the pattern \*.nothing matches no file'),
+])
+def test_a_bad_study_file_is_one_line_naming_the_key(tmp_path, capsys, change, message):
+    _at2(tmp_path / 'bad.AT2', npts_line='3 points')
+    file = _write(tmp_path / 'bad.yaml', {**SMALL, **change})
+    assert cli.main(['study', file, '--workers', '0', '--out', str(tmp_path / 'o')]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert re.search(message, err), err
+    assert err.startswith(f'mrac: error: {file}: ')
+
+
+def test_records_from_a_directory_and_a_glob_are_read_where_the_study_file_is(tmp_path):
+    folder = tmp_path / 'records'
+    folder.mkdir()
+    for name in ('a.AT2', 'b.AT2'):
+        _at2(folder / name, npts_line='NPTS=  400, DT=   .0100 SEC',
+             body='\n'.join(['0.01 0.02 -0.01 0.0'] * 100))
+    study = parse_study({'records': ['records', {'source': 'records/a*', 'name': 'again'}],
+                         'strategies': ['passive-on']}, str(tmp_path), 'files')
+    assert [r.name for r in study.records] == ['a', 'b', 'again']
+    assert study.records[0].digest == study.records[2].digest
+    with pytest.raises(ConfigError, match='two records are named'):
+        parse_study({'records': ['records', 'records/a.AT2']}, str(tmp_path), 'files')
+
+
+@pytest.mark.slow
+def test_the_robustness_study_reproduces_the_readme_table(tmp_path):
+    """The README's robustness rows (El Centro), from the shipped study file."""
+    with open(os.path.join(REPO, 'README.md')) as handle:
+        readme = handle.read()
+    section = readme[readme.index('El Centro ×5 (`mrac robustness`)'):]
+    expected = re.findall(r'^\| ([^|]+) \| ([a-z-]+) \| ([\d./]+) \| ([\d.]+) \| ([\d.-]+) \|'
+                          r' ([\d-]+) \|$', section[:section.index('\n\n', 200)], re.M)
+    assert len(expected) >= 10
+    study = load_study('robustness')
+    study = dataclasses.replace(study, records=study.records[:1])       # El Centro x5
+    outcome = command.run(study, str(tmp_path / 'robustness'), workers=0)
+    table = {(row['variant'], row['strategy']): cli._robustness_row(row)
+             for row in outcome['rows'] if row['strategy'] != 'none'}
+    for variant, strategy, accel, drift, tracking, peak in expected:
+        row = table[(variant, strategy)]
+        assert '/'.join(f'{a:.2f}' for a in row['peak_accel_ratio']) == accel
+        assert f"{row['peak_drift_ratio']:.2f}" == drift
+        assert cli._number(row['force_tracking_nrmse'], '.2f') == tracking
+        assert cli._number(row['peak_force_command'], '.0f') == peak
