@@ -147,8 +147,8 @@ def test_criteria_zero_reference_gives_nan():
     still = _measures((0.0, 0.0), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), 0.0, 0.0, math.nan)
     j = C.criteria(run, still)
     assert j['tracking_error'] == 0.3 and j['time_at_vmax'] == 0.2
-    assert all(math.isnan(v) for k, v in j.items() if k not in ('tracking_error',
-                                                                 'time_at_vmax'))
+    passed_through = ('tracking_error', 'time_at_vmax')
+    assert all(math.isnan(v) for k, v in j.items() if k not in passed_through)
     run['peak_command'] = math.nan
     assert math.isnan(C.criteria(run, run)['J_peak_command'])
     assert C.criteria(run, run)['J_peak_accel'] == 1.0

@@ -52,7 +52,7 @@ def test_summary_statistics_by_hand():
 
 
 def test_summary_group_order():
-    """Strategies in the strategy table's order (others after, by name), then variant, amplitude."""
+    """Strategies in the strategy table's order (others after, by name), variant, amplitude."""
     rows = [_row('a', strategy=s, variant=v, amplitude=a, J_peak_drift=1.0)
             for s in ('adaptive', 'zz-custom', 'none', 'lqg', 'passive-on', 'aa-custom')
             for v in ('stiff', 'nominal') for a in (10.0, 2.0)]
@@ -116,7 +116,7 @@ def _assert_pngs(paths):
 def test_figures_single_amplitude(tmp_path):
     """One box plot per J_* criterion, none versus amplitude; NaN columns and failures drawn."""
     names = C.criterion_names(3)
-    rows = _adaptive_rows() + [_row('r1', strategy='passive-on', **{n: 0.6 for n in names})]
+    rows = _adaptive_rows() + [_row('r1', strategy='passive-on', **dict.fromkeys(names, 0.6))]
     paths = report.write_figures(rows, names, str(tmp_path / 'figures'))
     expected = [f'{n}_distribution.png' for n in names if n.startswith('J_')]
     assert [os.path.basename(p) for p in paths] == expected
