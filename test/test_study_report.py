@@ -138,3 +138,11 @@ def test_figures_several_amplitudes_and_variants(tmp_path):
         'J_peak_command_distribution.png', 'J_peak_command_vs_amplitude.png']
     _assert_pngs(paths)
     assert report.write_figures([], ['J_peak_drift'], str(tmp_path / 'empty')) == []
+
+
+def test_figures_of_many_records(tmp_path):
+    """More values per box than report.DOTS_UP_TO: the box plot is drawn all the same."""
+    rows = [_row(f'r{i}', J_peak_drift=0.01 * i) for i in range(report.DOTS_UP_TO + 10)]
+    paths = report.write_figures(rows, ['J_peak_drift'], str(tmp_path))
+    assert [os.path.basename(p) for p in paths] == ['J_peak_drift_distribution.png']
+    _assert_pngs(paths)

@@ -27,6 +27,8 @@ STATISTICS = {
     'p90': lambda values: np.percentile(values, 90.0),      # linear interpolation
     'worst': np.max,                                        # every criterion: lower is better
 }
+#: Box plots draw every value as a dot up to this many values per box, else the outliers only.
+DOTS_UP_TO = 30
 #: Line styles of the variants in the criterion-versus-amplitude figures, in turn.
 LINE_STYLES = ('-', '--', ':', '-.')
 
@@ -99,7 +101,8 @@ def summary_rows(rows, names):
 def _criterion(name):
     """Return the CRITERIA row of a column name (per-floor names end in _i), or None."""
     for row in CRITERIA:
-        if name == row.name or (row.per_floor and re.fullmatch(rf'{row.name}_\d+', name)):
+        floor_name = row.per_floor and re.fullmatch(re.escape(row.name) + r'_\d+', name)
+        if name == row.name or floor_name:
             return row
     return None
 
@@ -142,8 +145,9 @@ def write_summary(rows, names, path, title):
              f'{len(failed)} failed.', '',
              'Per group: the median, the 90th percentile (linear) and the worst value of each '
              'criterion over the records. Every criterion is lower-is-better, so the worst is '
-             'the largest; the normalised ones are 1 for the uncontrolled structure. Failed '
-             'runs and undefined (NaN) values are left out; n counts the values used.']
+             'the largest; a criterion of the form "... / unc." is 1 where the run does what '
+             'the uncontrolled structure does. Failed runs and undefined (NaN) values are left '
+             'out; n counts the values used.']
     key_columns = list(GROUP_KEYS if several else GROUP_KEYS[:-1])
     for name in _table_order(names):
         row = _criterion(name)
@@ -180,7 +184,7 @@ def _series_label(key, varying):
 
 def _distribution_figure(figure_class, rows, name, amplitudes, path):
     """Draw the box plots of ``name`` per strategy (x damper), coloured by variant."""
-    ok = [row for row in rows if not _failed(row)]
+    values = {key: _finite_values(members, name) for key, members in _groups(rows)}
     categories = sorted({(str(r['strategy']), str(r['damper'])) for r in rows},
                         key=lambda c: (_strategy_order(c[0]), c[1]))
     variants = sorted({str(r['variant']) for r in rows})
@@ -195,18 +199,17 @@ def _distribution_figure(figure_class, rows, name, amplitudes, path):
     for ax, amplitude in zip(axes, amplitudes):
         for v, variant in enumerate(variants):
             positions = np.arange(len(categories)) + (v - (len(variants) - 1) / 2.0) * width
-            data = [_finite_values([r for r in ok if (str(r['strategy']), str(r['damper'])) == c
-                                    and str(r['variant']) == variant
-                                    and float(r['amplitude']) == amplitude], name)
-                    for c in categories]
+            data = [values.get((strategy, damper, variant, amplitude), np.empty(0))
+                    for strategy, damper in categories]
+            dense = max(points.size for points in data) > DOTS_UP_TO
             boxes = ax.boxplot(data, positions=positions, widths=0.85 * width,
-                               patch_artist=True, manage_ticks=False, showfliers=False,
+                               patch_artist=True, manage_ticks=False, showfliers=dense,
                                medianprops={'color': 'k'})
             for box in boxes['boxes']:
                 box.set_facecolor(f'C{v % 10}')
                 box.set_alpha(0.6)
-            for position, values in zip(positions, data):
-                ax.plot(np.full(values.size, position), values, '.', color='k', markersize=3)
+            for position, points in zip(positions, data if not dense else ()):
+                ax.plot(np.full(points.size, position), points, '.', color='k', markersize=3)
             boxes['boxes'][0].set_label(variant)
         ax.set_xticks(np.arange(len(categories)))
         ax.set_xticklabels([f'{s}\n{d}' if several_dampers else s for s, d in categories],
@@ -265,11 +268,11 @@ def write_figures(rows, names, directory):
 
     For each J_* criterion ``NAME_distribution.png``: its box plot over the records, one box
     per strategy (x damper when there are several), coloured by variant, one panel per
-    amplitude, the single values as dots; and, when the rows have more than one amplitude,
-    ``NAME_vs_amplitude.png``: the median over the records versus amplitude, one line per
-    strategy x damper x variant, with the band between the 10th and 90th percentiles. Failed
-    runs and NaN values are left out (a group without values draws nothing); no rows, no
-    figures.
+    amplitude, the single values as dots (up to :data:`DOTS_UP_TO` per box, else the
+    outliers); and, when the rows have more than one amplitude, ``NAME_vs_amplitude.png``: the
+    median over the records versus amplitude, one line per strategy x damper x variant, with
+    the band between the 10th and 90th percentiles. Failed runs and NaN values are left out
+    (a group without values draws nothing); no rows, no figures.
     """
     # Imported here: matplotlib takes about half a second to import, which every command that
     # imports this module would pay without drawing. The pyplot-free Figure renders PNG with
