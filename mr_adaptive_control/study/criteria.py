@@ -144,7 +144,8 @@ def criteria(measures, reference):
     ``measures`` and ``reference`` are :func:`response_measures` of the run and of the
     uncontrolled structure on the same record and amplitude (the same number of floors). A
     ratio whose reference is 0 (or NaN) is NaN; ``tracking_error`` and ``time_at_vmax`` are
-    the run's own values.
+    the run's own values. The criterion ``peak_drift_ratio_i`` is the run's measure of that
+    name (max|d_i|/h_i) divided by the uncontrolled one.
     """
     floors = _floors('measures', measures)
     reference_floors = _floors('reference', reference)
