@@ -222,6 +222,12 @@ def cmd_robustness(args):
         outcome = study_command.run(study, args.out, scheduler=args.scheduler,
                                     workers=args.workers, bag_dir=args.bags)
         table = [_robustness_row(row) for row in outcome['rows'] if row['strategy'] != 'none']
+        quiet = [r for r in outcome['rows'] if r['strategy'] == 'none' and not
+                 r['measure.peak_accel_1'] > 0.0]
+        if quiet:
+            raise ConfigError(f'the uncontrolled structure did not move on {quiet[0]["record"]}'
+                              ' (peak acceleration 0), so no ratio exists: does the run end '
+                              'before the record starts?')
         source = f'{len(outcome["rows"])} runs of the robustness study in {args.out}'
     head = ('record', 'variant', 'strategy', 'peak accel / uncontrolled 1/2/3',
             'peak drift 1 / uncontrolled', 'RMS(f-fc)/RMS(fc)', 'peak |fc| (N)')
