@@ -1,6 +1,7 @@
 """
-``mrac study``: the same table serially and on Dask, on a real scheduler that loses a worker,
-after a SIGKILL, and one clear line for each kind of bad study file.
+``mrac study``: the same table serially and on Dask, and after losing a worker or a SIGKILL.
+
+Also: one clear line for each kind of bad study file, failing runs, records from folders.
 """
 
 import dataclasses
@@ -98,8 +99,8 @@ def test_the_study_has_every_run_and_shares_references(serial):
     with open(os.path.join(out, 'results.csv')) as handle:
         assert sum(1 for _ in handle) == len(rows) + 1
     assert os.path.getsize(os.path.join(out, 'summary.md')) > 1000
-    assert any(name.endswith('_vs_amplitude.png') for name in os.listdir(
-        os.path.join(out, 'figures')))
+    assert sorted(os.listdir(os.path.join(out, 'figures'))) == [
+        'criteria_distribution.png', 'criteria_vs_amplitude.png']
 
 
 def test_two_local_workers_give_the_serial_table_bit_for_bit(serial, tmp_path):

@@ -52,17 +52,19 @@ def test_summary_statistics_by_hand():
 
 
 def test_summary_group_order():
-    """Strategies in the strategy table's order (others after, by name), variant, amplitude."""
+    """Strategies in the table's order (others after, by name), variants as rows first have them."""
     rows = [_row('a', strategy=s, variant=v, amplitude=a, J_peak_drift=1.0)
             for s in ('adaptive', 'zz-custom', 'none', 'lqg', 'passive-on', 'aa-custom')
             for v in ('stiff', 'nominal') for a in (10.0, 2.0)]
     keys = [(s['strategy'], s['variant'], s['amplitude'])
             for s in report.summary_rows(rows, ['J_peak_drift'])]
     strategies = ['none', 'passive-on', 'lqg', 'adaptive', 'aa-custom', 'zz-custom']
-    assert keys == [(s, v, a) for s in strategies for v in ('nominal', 'stiff')
+    assert keys == [(s, v, a) for s in strategies for v in ('stiff', 'nominal')
                     for a in (2.0, 10.0)]
-    assert report.summary_rows(list(reversed(rows)), ['J_peak_drift']) == \
-        report.summary_rows(rows, ['J_peak_drift'])
+    backwards = [(s['strategy'], s['variant'], s['amplitude'])
+                 for s in report.summary_rows(list(reversed(rows)), ['J_peak_drift'])]
+    assert backwards == [(s, v, a) for s in strategies for v in ('nominal', 'stiff')
+                         for a in (2.0, 10.0)]
 
 
 def test_summary_markdown(tmp_path):
@@ -114,18 +116,17 @@ def _assert_pngs(paths):
 
 
 def test_figures_single_amplitude(tmp_path):
-    """One box plot per J_* criterion, none versus amplitude; NaN columns and failures drawn."""
+    """One panel per J_* criterion, no figure versus amplitude; NaN columns and failures drawn."""
     names = C.criterion_names(3)
     rows = _adaptive_rows() + [_row('r1', strategy='passive-on', **dict.fromkeys(names, 0.6))]
     paths = report.write_figures(rows, names, str(tmp_path / 'figures'))
-    expected = [f'{n}_distribution.png' for n in names if n.startswith('J_')]
-    assert [os.path.basename(p) for p in paths] == expected
-    assert sorted(os.listdir(tmp_path / 'figures')) == sorted(expected)
+    assert [os.path.basename(p) for p in paths] == ['criteria_distribution.png']
+    assert os.listdir(tmp_path / 'figures') == ['criteria_distribution.png']
     _assert_pngs(paths)
 
 
 def test_figures_several_amplitudes_and_variants(tmp_path):
-    """With two amplitudes every J_* criterion also gets its criterion-versus-amplitude figure."""
+    """With two amplitudes the criteria-versus-amplitude figure is drawn too."""
     rows = [_row(f'r{i}', strategy=s, variant=v, amplitude=a, J_peak_drift=0.1 * i * a,
                  J_peak_command=math.nan)
             for i in range(1, 4) for s in ('passive-on', 'adaptive')
@@ -133,9 +134,8 @@ def test_figures_several_amplitudes_and_variants(tmp_path):
     rows.append(_row('r9', amplitude=1.5, error='ValueError: bad record'))
     paths = report.write_figures(rows, ['J_peak_drift', 'J_peak_command', 'tracking_error'],
                                  str(tmp_path))
-    assert [os.path.basename(p) for p in paths] == [
-        'J_peak_drift_distribution.png', 'J_peak_drift_vs_amplitude.png',
-        'J_peak_command_distribution.png', 'J_peak_command_vs_amplitude.png']
+    assert [os.path.basename(p) for p in paths] == ['criteria_distribution.png',
+                                                    'criteria_vs_amplitude.png']
     _assert_pngs(paths)
     assert report.write_figures([], ['J_peak_drift'], str(tmp_path / 'empty')) == []
 
@@ -144,5 +144,5 @@ def test_figures_of_many_records(tmp_path):
     """More values per box than report.DOTS_UP_TO: the box plot is drawn all the same."""
     rows = [_row(f'r{i}', J_peak_drift=0.01 * i) for i in range(report.DOTS_UP_TO + 10)]
     paths = report.write_figures(rows, ['J_peak_drift'], str(tmp_path))
-    assert [os.path.basename(p) for p in paths] == ['J_peak_drift_distribution.png']
+    assert [os.path.basename(p) for p in paths] == ['criteria_distribution.png']
     _assert_pngs(paths)

@@ -51,20 +51,25 @@ def _strategy_order(strategy):
     return (len(STRATEGIES), strategy)
 
 
-def _group_order(key):
-    """Sort key of a (strategy, damper, variant, amplitude) group."""
-    strategy, damper, variant, amplitude = key
-    return (_strategy_order(strategy), damper, variant, amplitude)
-
-
 def _groups(rows):
-    """Return [(group key, rows of the group)] in the deterministic group order."""
-    groups = {}
+    """
+    Return [(group key, rows of the group)] in the deterministic group order.
+
+    Strategies in the strategy table's order, dampers and variants in the order the rows
+    first have them (a study's rows come in the study file's order), amplitudes ascending.
+    """
+    groups, dampers, variants = {}, {}, {}
     for row in rows:
         key = (str(row['strategy']), str(row['damper']), str(row['variant']),
                float(row['amplitude']))
         groups.setdefault(key, []).append(row)
-    return [(key, groups[key]) for key in sorted(groups, key=_group_order)]
+        dampers.setdefault(key[1], len(dampers))
+        variants.setdefault(key[2], len(variants))
+
+    def order(key):
+        strategy, damper, variant, amplitude = key
+        return (_strategy_order(strategy), dampers[damper], variants[variant], amplitude)
+    return [(key, groups[key]) for key in sorted(groups, key=order)]
 
 
 def _finite_values(rows, name):
@@ -79,8 +84,9 @@ def summary_rows(rows, names):
 
     The groups sort by strategy (in the order of
     :data:`mr_adaptive_control.strategies.STRATEGIES`, other names after them by name), then
-    damper, variant and amplitude. Each dict has the group keys, ``runs`` (every run of the
-    group) and ``failed`` (runs that raised), and for each criterion ``name`` of ``names``:
+    damper and variant in the order the rows first have them, then amplitude. Each dict has
+    the group keys, ``runs`` (every run of the group) and ``failed`` (runs that raised), and
+    for each criterion ``name`` of ``names``:
     ``name_count`` (the values used: not failed, not NaN), ``name_median``, ``name_p90``
     (numpy.percentile, linear) and ``name_worst`` (the maximum); NaN when no value is left.
     """
@@ -182,54 +188,41 @@ def _series_label(key, varying):
     return ' / '.join(str(part) for part, varies in zip(key, varying) if varies) or key[0]
 
 
-def _distribution_figure(figure_class, rows, name, amplitudes, path):
+def _distribution_panel(ax, rows, name):
     """Draw the box plots of ``name`` per strategy (x damper), coloured by variant."""
-    values = {key: _finite_values(members, name) for key, members in _groups(rows)}
+    values = {}
+    for (strategy, damper, variant, _), members in _groups(rows):
+        values.setdefault((strategy, damper, variant), []).extend(
+            _finite_values(members, name).tolist())
     categories = sorted({(str(r['strategy']), str(r['damper'])) for r in rows},
                         key=lambda c: (_strategy_order(c[0]), c[1]))
-    variants = sorted({str(r['variant']) for r in rows})
+    variants = list(dict.fromkeys(str(r['variant']) for r in rows))
     several_dampers = len({c[1] for c in categories}) > 1
-    columns = min(len(amplitudes), 4)
-    panel_rows = math.ceil(len(amplitudes) / columns)
-    panel_width = max(4.0, 0.9 * len(categories) * max(1.0, 0.5 * len(variants)))
-    figure = figure_class(figsize=(panel_width * columns, 3.8 * panel_rows + 0.6),
-                          layout='constrained')
-    axes = figure.subplots(panel_rows, columns, sharey=True, squeeze=False).ravel()
     width = 0.8 / len(variants)
-    for ax, amplitude in zip(axes, amplitudes):
-        for v, variant in enumerate(variants):
-            positions = np.arange(len(categories)) + (v - (len(variants) - 1) / 2.0) * width
-            data = [values.get((strategy, damper, variant, amplitude), np.empty(0))
-                    for strategy, damper in categories]
-            dense = max(points.size for points in data) > DOTS_UP_TO
-            boxes = ax.boxplot(data, positions=positions, widths=0.85 * width,
-                               patch_artist=True, manage_ticks=False, showfliers=dense,
-                               medianprops={'color': 'k'})
-            for box in boxes['boxes']:
-                box.set_facecolor(f'C{v % 10}')
-                box.set_alpha(0.6)
-            for position, points in zip(positions, data if not dense else ()):
-                ax.plot(np.full(points.size, position), points, '.', color='k', markersize=3)
-            boxes['boxes'][0].set_label(variant)
-        ax.set_xticks(np.arange(len(categories)))
-        ax.set_xticklabels([f'{s}\n{d}' if several_dampers else s for s, d in categories],
-                           rotation=30, ha='right')
-        ax.set_xlim(-0.6, len(categories) - 0.4)
-        if len(amplitudes) > 1:
-            ax.set_title(f'amplitude {amplitude:g}')
-        ax.grid(axis='y', alpha=0.3)
-    for ax in axes[len(amplitudes):]:
-        ax.set_visible(False)
-    for ax in axes[::columns]:
-        ax.set_ylabel(name)
-    if len(variants) > 1:
-        axes[0].legend(title='variant', fontsize='small')
-    criterion = _criterion(name)
-    figure.suptitle(f'{name}: {criterion.formula}' if criterion else name)
-    figure.savefig(path, dpi=100)
+    for v, variant in enumerate(variants):
+        positions = np.arange(len(categories)) + (v - (len(variants) - 1) / 2.0) * width
+        data = [np.array(values.get((strategy, damper, variant), []))
+                for strategy, damper in categories]
+        dense = max(points.size for points in data) > DOTS_UP_TO
+        boxes = ax.boxplot(data, positions=positions, widths=0.85 * width,
+                           patch_artist=True, manage_ticks=False, showfliers=dense,
+                           medianprops={'color': 'k'})
+        for box in boxes['boxes']:
+            box.set_facecolor(f'C{v % 10}')
+            box.set_alpha(0.6)
+        for position, points in zip(positions, data if not dense else ()):
+            ax.plot(np.full(points.size, position), points, '.', color='k', markersize=3)
+        boxes['boxes'][0].set_label(variant)
+    ax.set_xticks(np.arange(len(categories)))
+    ax.set_xticklabels([f'{s}\n{d}' if several_dampers else s for s, d in categories],
+                       rotation=30, ha='right')
+    ax.set_xlim(-0.6, len(categories) - 0.4)
+    ax.set_title(name)
+    ax.grid(axis='y', alpha=0.3)
+    return len(variants) > 1
 
 
-def _amplitude_figure(figure_class, rows, name, path):
+def _amplitude_panel(ax, rows, name):
     """Draw the median of ``name`` over the records versus amplitude, with the 10-90 % band."""
     groups = _groups([row for row in rows if not _failed(row)])
     series = {}
@@ -239,12 +232,12 @@ def _amplitude_figure(figure_class, rows, name, path):
             series.setdefault((strategy, damper, variant), []).append(
                 (amplitude, np.median(values), np.percentile(values, 10.0),
                  np.percentile(values, 90.0)))
-    varying = [len({key[k] for key in series}) > 1 for k in range(3)]
-    # colour: strategy x damper; line style: variant
-    colours = {c: f'C{i % 10}' for i, c in enumerate(dict.fromkeys(k[:2] for k in series))}
-    variants = sorted({k[2] for k in series})
-    figure = figure_class(figsize=(8.0, 4.5), layout='constrained')
-    ax = figure.add_subplot()
+    keys = [(r['strategy'], r['damper'], r['variant']) for r in rows]
+    varying = [len({key[k] for key in keys}) > 1 for k in range(3)]
+    # colour: strategy x damper; line style: variant; the same in every panel
+    pairs = sorted({k[:2] for k in keys}, key=lambda c: (_strategy_order(c[0]), c[1]))
+    colours = {c: f'C{i % 10}' for i, c in enumerate(pairs)}
+    variants = list(dict.fromkeys(k[2] for k in keys))
     for key, points in series.items():
         amplitude, median, low, high = np.array(points).T
         colour = colours[key[:2]]
@@ -253,26 +246,46 @@ def _amplitude_figure(figure_class, rows, name, path):
                 label=_series_label(key, varying))
         ax.fill_between(amplitude, low, high, color=colour, alpha=0.12, linewidth=0)
     ax.set_xlabel('amplitude scale')
-    ax.set_ylabel(f'{name} (median, 10-90 % band)')
-    criterion = _criterion(name)
-    ax.set_title(f'{name}: {criterion.formula}' if criterion else name)
+    ax.set_title(name)
     ax.grid(alpha=0.3)
-    if series:
-        ax.legend(fontsize='small', loc='center left', bbox_to_anchor=(1.02, 0.5))
-    figure.savefig(path, dpi=100)
+    return bool(series)
+
+
+def _figure(figure_class, rows, names, draw, path, title):
+    """Draw one panel per criterion of ``names`` with ``draw`` and save the figure."""
+    columns = min(len(names), 4)
+    panel_rows = math.ceil(len(names) / columns)
+    figure = figure_class(figsize=(4.2 * columns, 3.6 * panel_rows + 0.8),
+                          layout='constrained')
+    axes = figure.subplots(panel_rows, columns, squeeze=False).ravel()
+    legend = False
+    for ax, name in zip(axes, names):
+        legend = draw(ax, rows, name) or legend
+    for ax in axes[len(names):]:
+        ax.set_visible(False)
+    if legend:
+        # the panel with the most series (a strategy without a force command has none in
+        # J_peak_command) holds every legend entry
+        handles, labels = max((ax.get_legend_handles_labels() for ax in axes),
+                              key=lambda entries: len(entries[1]))
+        figure.legend(handles, labels, loc='outside lower center', fontsize='small',
+                      ncols=min(len(labels), 4))
+    figure.suptitle(title)
+    figure.savefig(path, dpi=90)
 
 
 def write_figures(rows, names, directory):
     """
     Write the PNG figures of the J_* criteria of ``names`` into ``directory``; return paths.
 
-    For each J_* criterion ``NAME_distribution.png``: its box plot over the records, one box
-    per strategy (x damper when there are several), coloured by variant, one panel per
-    amplitude, the single values as dots (up to :data:`DOTS_UP_TO` per box, else the
-    outliers); and, when the rows have more than one amplitude, ``NAME_vs_amplitude.png``: the
-    median over the records versus amplitude, one line per strategy x damper x variant, with
-    the band between the 10th and 90th percentiles. Failed runs and NaN values are left out
-    (a group without values draws nothing); no rows, no figures.
+    ``criteria_distribution.png``: a panel per J_* criterion with its box plot over the
+    records (and amplitudes), one box per strategy (x damper when there are several),
+    coloured by variant, the single values as dots (up to :data:`DOTS_UP_TO` per box, else the
+    outliers); and, when the rows have more than one amplitude, ``criteria_vs_amplitude.png``:
+    a panel per J_* criterion with its median over the records versus amplitude, one line per
+    strategy x damper x variant, with the band between the 10th and 90th percentiles. Failed
+    runs and NaN values are left out (a group without values draws nothing); no rows, no
+    figures.
     """
     # Imported here: matplotlib takes about half a second to import, which every command that
     # imports this module would pay without drawing. The pyplot-free Figure renders PNG with
@@ -280,16 +293,16 @@ def write_figures(rows, names, directory):
     from matplotlib.figure import Figure
 
     os.makedirs(directory, exist_ok=True)
-    amplitudes = sorted({float(row['amplitude']) for row in rows})
-    paths = []
-    if not rows:
-        return paths
-    for name in (n for n in names if n.startswith('J_')):
-        path = os.path.join(directory, f'{name}_distribution.png')
-        _distribution_figure(Figure, rows, name, amplitudes, path)
-        paths.append(path)
-        if len(amplitudes) > 1:
-            path = os.path.join(directory, f'{name}_vs_amplitude.png')
-            _amplitude_figure(Figure, rows, name, path)
-            paths.append(path)
+    shown = [n for n in names if n.startswith('J_')]
+    if not rows or not shown:
+        return []
+    amplitudes = {float(row['amplitude']) for row in rows}
+    paths = [os.path.join(directory, 'criteria_distribution.png')]
+    _figure(Figure, rows, shown, _distribution_panel, paths[0],
+            'criteria over the records' + (' and amplitudes' if len(amplitudes) > 1 else '')
+            + ' (lower is better; 1 = uncontrolled)')
+    if len(amplitudes) > 1:
+        paths.append(os.path.join(directory, 'criteria_vs_amplitude.png'))
+        _figure(Figure, rows, shown, _amplitude_panel, paths[1],
+                'criteria versus amplitude: median over the records, 10-90 % band')
     return paths
