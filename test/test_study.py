@@ -88,8 +88,8 @@ def test_the_study_has_every_run_and_shares_references(serial):
     by_key = {r['key']: r for r in rows}
     for row in controlled:
         reference = by_key[row['reference']]
-        assert (reference['record'], reference['amplitude']) == (row['record'],
-                                                                  row['amplitude'])
+        same = ('record', 'amplitude')
+        assert [reference[k] for k in same] == [row[k] for k in same]
         expected = row['measure.peak_accel_1'] / reference['measure.peak_accel_1']
         assert row['peak_accel_ratio_1'] == expected
     assert {r['record'] for r in rows} == {'El Centro', 'Kanai-Tajimi seed 0',
@@ -214,8 +214,7 @@ def test_after_sigkill_the_same_command_computes_only_the_missing_runs(tmp_path)
     assert len(_table(out)) == total and not outcome['failed']
 
 
-def test_a_table_being_written_when_the_study_stops_leaves_the_old_one(serial, tmp_path,
-                                                                        monkeypatch):
+def test_a_table_being_written_when_the_study_stops_leaves_the_old_one(serial, monkeypatch):
     _, out, _ = serial
     before = _table(out)
     rows = list(before) * 3

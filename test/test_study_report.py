@@ -52,7 +52,7 @@ def test_summary_statistics_by_hand():
 
 
 def test_summary_group_order():
-    """Strategies in the table's order (others after, by name), variants as rows first have them."""
+    """Strategies in the table's order (others after, by name), variants as rows have them."""
     rows = [_row('a', strategy=s, variant=v, amplitude=a, J_peak_drift=1.0)
             for s in ('adaptive', 'zz-custom', 'none', 'lqg', 'passive-on', 'aa-custom')
             for v in ('stiff', 'nominal') for a in (10.0, 2.0)]
