@@ -1,29 +1,23 @@
 """
-The topic contract of the ROS graph: names, message types, QoS and field meanings.
+The topic contract bound to rclpy: QoS profiles, message classes, stamps and messages.
 
-This module is the single owner of the contract; the nodes, the harness, the recorder and the
-README table all read it. Only standard ``common_interfaces`` messages are used, so a bag opens
-in any ROS tool without custom types. Units are SI (REP 103); every message of sample k carries
-the stamp t_k of the plant sample it was computed from.
-
-``sensor_msgs/JointState`` serves as the stamped, named float64 vector: each entry of ``name``
-labels the value at the same index of ``position`` (and, for ``/structure/state``, the floor
-velocity in ``velocity``).
+The contract itself (names, types, QoS, what each field means) is data in
+:mod:`mr_adaptive_control.contract`, which imports no ROS package; this module holds the same
+entries with each QoS as an rclpy ``QoSProfile`` built from it, and the names of the contract
+module that the nodes, the harness and the recorder read through here.
 
 Design note (stamps and conversions): a stamp is the plant's sample time t_k = k dt held as
 integer nanoseconds (``SampleClock``), in both time modes, so stamp <-> k is exact and a
 node's t_k is bit-equal to the offline runner's ``k * dt``. Floats travel as float64, so the
 conversions below are exact round trips; no conversion here serialises (``serialize_message``
-of the PyPI wheels is not byte-exact). Nodes use the names without the leading slash (see
-:func:`node_name_of`), so ``__ns`` and remapping apply; ``/clock`` and ``/diagnostics`` stay
-global, as ROS tools expect.
+of the PyPI wheels is not byte-exact).
 
 The nodes publish and take raw CDR: the codec is :mod:`mr_adaptive_control.cdr` (no ROS
 imports); :func:`raw_decoder` and :class:`MeasurementEncoder` bind it to the contract's types
 and names.
 """
 
-from dataclasses import dataclass
+import dataclasses
 import importlib
 import math
 
@@ -34,44 +28,29 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 
 from mr_adaptive_control import cdr
-from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
+from mr_adaptive_control import contract
+# the contract's plain data, read by the nodes through this module
+from mr_adaptive_control.contract import (  # noqa: F401
+    bundle_names, check_reliability, ESTIMATE_NAMES, floor_names, GLOBAL_TOPICS, node_name_of,
+    RELIABILITIES, RUNNING_NAME, STROKE_NAME, Topic, VOLTAGE_NAME)
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.core.validation import ConfigError
 
-#: Data topics at the sample rate: reliable (a lost sample would break lockstep and the
-#: identifier's regressor), volatile, a queue deep enough to ride out a 50 ms scheduling stall.
-SAMPLE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-#: The data topics with best-effort delivery, for real time only (the shared parameter
-#: ``sample_reliability``): a late sample is held there anyway, so a retransmission is only
-#: load; a reliable DDS writer also wakes its event thread for each sample. Lockstep refuses
-#: it (a lost sample would stall the graph). A reliable reader does not match a best-effort
-#: writer, so a recorder of such a graph needs the same setting.
-SAMPLE_QOS_BEST_EFFORT = QoSProfile(history=SAMPLE_QOS.history, depth=SAMPLE_QOS.depth,
-                                    reliability=ReliabilityPolicy.BEST_EFFORT,
-                                    durability=SAMPLE_QOS.durability)
-#: Values of ``sample_reliability``.
-RELIABILITIES = ('reliable', 'best_effort')
-#: /diagnostics as ROS tools expect it: reliable, volatile, small queue.
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-#: /plant/running: a state, not a stream: the newest value is kept for readers that join later.
-RUN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: /clock: only the newest time matters; reliable publishers also serve best-effort readers.
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+
+def qos_profile(qos):
+    """Return the rclpy ``QoSProfile`` of a :class:`~mr_adaptive_control.contract.Qos`."""
+    return QoSProfile(history=HistoryPolicy[qos.history.upper()], depth=qos.depth,
+                      reliability=ReliabilityPolicy[qos.reliability.upper()],
+                      durability=DurabilityPolicy[qos.durability.upper()])
 
 
-def check_reliability(reliability, name='sample_reliability'):
-    """Raise ConfigError unless ``reliability`` is one of :data:`RELIABILITIES`."""
-    if reliability not in RELIABILITIES:
-        raise ConfigError(f'{name} must be one of {", ".join(RELIABILITIES)}, '
-                          f'got {reliability!r}')
+SAMPLE_QOS = qos_profile(contract.SAMPLE_QOS)
+SAMPLE_QOS_BEST_EFFORT = qos_profile(contract.SAMPLE_QOS_BEST_EFFORT)
+DIAGNOSTICS_QOS = qos_profile(contract.DIAGNOSTICS_QOS)
+RUN_QOS = qos_profile(contract.RUN_QOS)
+CLOCK_QOS = qos_profile(contract.CLOCK_QOS)
+_PROFILES = {contract.SAMPLE_QOS: SAMPLE_QOS, contract.DIAGNOSTICS_QOS: DIAGNOSTICS_QOS,
+             contract.RUN_QOS: RUN_QOS, contract.CLOCK_QOS: CLOCK_QOS}
 
 
 def sample_qos(topic, reliability='reliable'):
@@ -82,89 +61,29 @@ def sample_qos(topic, reliability='reliable'):
     return topic.qos
 
 
-@dataclass(frozen=True)
-class Topic:
-    """One entry of the contract."""
-
-    name: str
-    type: str  # noqa: A003 - the ROS word for it
-    qos: QoSProfile
-    publisher: str
-    content: str
+def _bound(topic):
+    """Return the contract entry ``topic`` with its rclpy QoSProfile."""
+    return dataclasses.replace(topic, qos=_PROFILES[topic.qos])
 
 
-GROUND_ACCELERATION = Topic(
-    '/ground/acceleration', 'geometry_msgs/msg/AccelStamped', SAMPLE_QOS, 'plant',
-    "ground acceleration x''_g in accel.linear.x (m/s^2)")
-STRUCTURE_STATE = Topic(
-    '/structure/state', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'plant',
-    'floor displacements (position, m) and velocities (velocity, m/s) relative to the ground,'
-    ' names floor_1..floor_n, then damper_stroke: the damper displacement (m) and stroke rate'
-    ' (m/s), the x and dx/dt of eqs. (1)-(2)')
-STRUCTURE_ACCELERATION = Topic(
-    '/structure/acceleration', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'plant',
-    'absolute floor accelerations in position (m/s^2), names floor_1..floor_n')
-DAMPER_FORCE = Topic(
-    '/damper/force', 'geometry_msgs/msg/WrenchStamped', SAMPLE_QOS, 'plant',
-    'measured damper force f in wrench.force.x (N), positive opposing the stroke rate')
-FORCE_COMMAND = Topic(
-    '/damper/force_command', 'geometry_msgs/msg/WrenchStamped', SAMPLE_QOS,
-    'reference_controller | lqg_controller', 'command damping force f_c in wrench.force.x (N)')
-VOLTAGE = Topic(
-    '/damper/voltage', 'sensor_msgs/msg/JointState', SAMPLE_QOS,
-    'inverse_controller | lqg_controller (clipped-optimal)',
-    'commanded damper voltage v in position[0] (V), name damper_voltage, always in [0, Vmax]')
-APPLIED_VOLTAGE = Topic(
-    '/damper/applied_voltage', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'plant',
-    'voltage the plant actually applied over [t_k-1, t_k] in position[0] (V), name'
-    ' damper_voltage (differs from the command by clipping, fail-safe, before control start)')
-STRUCTURE_MEASUREMENT = Topic(
-    '/structure/measurement', 'sensor_msgs/msg/JointState', SAMPLE_QOS,
-    'plant (sensor_bundle: true)',
-    'the five sensor topics of sample k in one message, for controllers in other processes'
-    ' (sensor_bundle): in position ground_acceleration, damper_force, damper_stroke,'
-    ' damper_stroke_rate, damper_applied_voltage, then floor_i_displacement, floor_i_velocity,'
-    ' floor_i_absolute_acceleration for i = 1..n (SI units as on the five topics)')
-DAMPER_ESTIMATE = Topic(
-    '/damper/estimate', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'damper_identifier',
-    'identifier output in position: theta_1..theta_5, sigma_a, sigma_0, sigma_1, sigma_0_a_0,'
-    ' sigma_b, z_hat (m), f_hat (N), epsilon (N), trace_gamma')
-REFERENCE_STATE = Topic(
-    '/reference_controller/state', 'sensor_msgs/msg/JointState', SAMPLE_QOS,
-    'reference_controller', 'xi_1 (m/s), theta_S_1..theta_S_5, force_command (N) in position')
-LQG_STATE = Topic(
-    '/lqg_controller/state', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'lqg_controller',
-    'force_command (N), estimated_x1 (m), estimated_xd1 (m/s) [, voltage (V)] in position')
-PLANT_RUNNING = Topic(
-    '/plant/running', 'sensor_msgs/msg/JointState', RUN_QOS, 'plant',
-    "the plant's run in position[0], name running: 1 from the run's first sample on (stamp"
-    ' t_0), 0 once its last sample is out (stamp t_N: the run has ended); transient local')
-DIAGNOSTICS = Topic(
-    '/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', DIAGNOSTICS_QOS, 'every node',
-    'OK / WARN / ERROR per node with the reason (stale, malformed, non-finite or implausible'
-    ' input, fail-safe active, new run, idle after the end of a run, real time not kept by'
-    ' the plant)')
-CLOCK = Topic(
-    '/clock', 'rosgraph_msgs/msg/Clock', CLOCK_QOS, 'plant (lockstep)',
-    'simulated time for use_sim_time nodes')
-
-CONTRACT = (GROUND_ACCELERATION, STRUCTURE_STATE, STRUCTURE_ACCELERATION, DAMPER_FORCE,
-            APPLIED_VOLTAGE, STRUCTURE_MEASUREMENT, FORCE_COMMAND, VOLTAGE, DAMPER_ESTIMATE,
-            REFERENCE_STATE, LQG_STATE, PLANT_RUNNING, DIAGNOSTICS, CLOCK)
-#: The plant's sensor topics: together they make one :class:`Measurement`.
-MEASUREMENT_TOPICS = (GROUND_ACCELERATION, STRUCTURE_STATE, STRUCTURE_ACCELERATION,
-                      DAMPER_FORCE, APPLIED_VOLTAGE)
+CONTRACT = tuple(_bound(topic) for topic in contract.CONTRACT)
 BY_NAME = {topic.name: topic for topic in CONTRACT}
-GLOBAL_TOPICS = (DIAGNOSTICS.name, CLOCK.name)
-VOLTAGE_NAME = 'damper_voltage'
-RUNNING_NAME = 'running'
-STROKE_NAME = 'damper_stroke'
-
-
-def node_name_of(topic):
-    """Return the name a node uses for ``topic``: relative (so ``__ns`` applies) or global."""
-    name = topic.name if isinstance(topic, Topic) else str(topic)
-    return name if name in GLOBAL_TOPICS else name.lstrip('/')
+GROUND_ACCELERATION = BY_NAME[contract.GROUND_ACCELERATION.name]
+STRUCTURE_STATE = BY_NAME[contract.STRUCTURE_STATE.name]
+STRUCTURE_ACCELERATION = BY_NAME[contract.STRUCTURE_ACCELERATION.name]
+DAMPER_FORCE = BY_NAME[contract.DAMPER_FORCE.name]
+FORCE_COMMAND = BY_NAME[contract.FORCE_COMMAND.name]
+VOLTAGE = BY_NAME[contract.VOLTAGE.name]
+APPLIED_VOLTAGE = BY_NAME[contract.APPLIED_VOLTAGE.name]
+STRUCTURE_MEASUREMENT = BY_NAME[contract.STRUCTURE_MEASUREMENT.name]
+DAMPER_ESTIMATE = BY_NAME[contract.DAMPER_ESTIMATE.name]
+REFERENCE_STATE = BY_NAME[contract.REFERENCE_STATE.name]
+LQG_STATE = BY_NAME[contract.LQG_STATE.name]
+PLANT_RUNNING = BY_NAME[contract.PLANT_RUNNING.name]
+DIAGNOSTICS = BY_NAME[contract.DIAGNOSTICS.name]
+CLOCK = BY_NAME[contract.CLOCK.name]
+#: The plant's sensor topics: together they make one :class:`Measurement`.
+MEASUREMENT_TOPICS = tuple(BY_NAME[topic.name] for topic in contract.MEASUREMENT_TOPICS)
 
 
 def message_class(topic):
@@ -235,20 +154,6 @@ class SampleClock:
 
 
 # -- message builders ------------------------------------------------------------------------
-def floor_names(n):
-    """Return the joint names floor_1..floor_n."""
-    return [f'floor_{i + 1}' for i in range(n)]
-
-
-def bundle_names(n):
-    """Return the position names of /structure/measurement for n floors (its content)."""
-    floors = floor_names(n)
-    return (['ground_acceleration', 'damper_force', 'damper_stroke', 'damper_stroke_rate',
-             'damper_applied_voltage']
-            + [f'{f}_displacement' for f in floors] + [f'{f}_velocity' for f in floors]
-            + [f'{f}_absolute_acceleration' for f in floors])
-
-
 def vector_message(stamp, names, values, velocity=None, frame_id=''):
     """Return a JointState with ``names`` and ``values`` in position (and velocity)."""
     msg = JointState()
@@ -456,11 +361,6 @@ def measurement_from_messages(t, parts):
                        force=force_of(parts[DAMPER_FORCE.name]),
                        stroke=float(pos[n]), stroke_rate=float(vel[n]),
                        voltage=voltage_of(parts[APPLIED_VOLTAGE.name]))
-
-
-def ESTIMATE_NAMES():  # noqa: N802 - named as the constant it returns
-    """Return the JointState names of /damper/estimate (the core's ESTIMATE_FIELDS)."""
-    return ESTIMATE_FIELDS
 
 
 class MeasurementEncoder(cdr.SensorEncoder):

@@ -5,11 +5,11 @@ The layers, bottom up (a module may import its own layer and the ones below it):
 
 1. ``core``: the numerics (numpy, numba) and the package root (``__version__``);
 2. ``offline``: no ROS: the scenario library, the strategy table, the parameter schema, the
-   CDR codec and the bag reading, writing and analysis modules (by default every ``bag``
-   module);
-3. the ROS layer, itself in three: ``contract`` (the topic contract, and the synthetic contract
-   bags of the tests, which carry its QoS), ``nodes`` (the nodes over it, intra-process
-   delivery included) and ``harness`` (builds and runs graphs of the nodes);
+   topic contract as data, the CDR codec and the bag reading, writing and analysis modules
+   (by default every ``bag`` module);
+3. the ROS layer, itself in three: ``topics`` (the contract bound to rclpy, and the synthetic
+   contract bags of the tests), ``nodes`` (the nodes over it, intra-process delivery
+   included) and ``harness`` (builds and runs graphs of the nodes);
 4. ``tools``: the command line, the bag commands, the shipped bags, the benchmarks.
 
 The first tests read every module's imports with ``ast`` (imports inside functions included)
@@ -37,8 +37,8 @@ PACKAGE_DIR = os.path.join(REPO_ROOT, PACKAGE)
 LAYERS = {
     'core': (PACKAGE, f'{PACKAGE}.core', f'{PACKAGE}.core.*'),
     'offline': tuple(f'{PACKAGE}.{name}' for name in (
-        'scenario', 'strategies', 'params', 'builders', 'cdr', 'bag', 'bag.*')),
-    'contract': (f'{PACKAGE}.topics', f'{PACKAGE}.bag.samples'),
+        'scenario', 'strategies', 'params', 'builders', 'contract', 'cdr', 'bag', 'bag.*')),
+    'topics': (f'{PACKAGE}.topics', f'{PACKAGE}.bag.samples'),
     'nodes': (f'{PACKAGE}.nodes', f'{PACKAGE}.nodes.*'),
     'harness': (f'{PACKAGE}.harness', f'{PACKAGE}.harness.*'),
     'tools': tuple(f'{PACKAGE}.{name}' for name in (
@@ -46,12 +46,6 @@ LAYERS = {
         'benchmarks.*', 'netns')),
 }
 ORDER = list(LAYERS)
-
-#: Up-arrows left: offline bag writing takes the contract's floor names, types and QoS from
-#: topics. Each must still exist: once one is gone, delete its entry here.
-KNOWN_UP_ARROWS = {
-    (f'{PACKAGE}.bag.offline', f'{PACKAGE}.topics'),
-}
 
 
 def _module_files():
@@ -197,29 +191,28 @@ def test_no_import_cycle():
     assert not problems, '\n'.join(problems)
 
 
-def _up_arrows():
-    """Return [(importer, imported, file:line, message)] of imports that point up."""
+def _up_arrows(edges):
+    """Return the messages of the imports of ``edges`` that point up a layer."""
     arrows = []
-    for a, b, where in _edges():
+    for a, b, where in edges:
         la, lb = _layer(a), _layer(b)
         if la is not None and lb is not None and lb > la:
-            arrows.append((a, b, where, f'{where}: {a} ({ORDER[la]} layer) imports {b} '
-                                        f'({ORDER[lb]} layer)'))
+            arrows.append(f'{where}: {a} ({ORDER[la]} layer) imports {b} ({ORDER[lb]} layer)')
     return arrows
 
 
+def test_the_up_arrow_check_names_the_import():
+    """An import of a higher layer is reported with its place; one of a lower layer is not."""
+    assert _up_arrows([(f'{PACKAGE}.bag.offline', f'{PACKAGE}.topics', 'offline.py:7'),
+                       (f'{PACKAGE}.topics', f'{PACKAGE}.contract', 'topics.py:3')]) == [
+        f'offline.py:7: {PACKAGE}.bag.offline (offline layer) imports {PACKAGE}.topics '
+        '(topics layer)']
+
+
 def test_no_import_points_up():
-    """Each import goes to the module's own layer or one below it (see KNOWN_UP_ARROWS)."""
-    bad = [message for a, b, _, message in _up_arrows() if (a, b) not in KNOWN_UP_ARROWS]
+    """Each import goes to the module's own layer or one below it."""
+    bad = _up_arrows(_edges())
     assert not bad, 'imports that point up a layer:\n' + '\n'.join(bad)
-
-
-def test_known_up_arrows_are_still_there():
-    """An up-arrow listed in KNOWN_UP_ARROWS that is gone must leave the list."""
-    present = {(a, b) for a, b, _, _ in _up_arrows()}
-    gone = sorted(KNOWN_UP_ARROWS - present)
-    assert not gone, ('no longer imported, delete from test_layers.KNOWN_UP_ARROWS: '
-                      + ', '.join(f'{a} -> {b}' for a, b in gone))
 
 
 # -- without ROS --------------------------------------------------------------------------------
@@ -337,7 +330,16 @@ _CHILD = textwrap.dedent(r"""
         assert len(result['theta_final']) == 5 and result['samples'] == 400
 
 
+    def case_contract(tmp):
+        from mr_adaptive_control import contract
+        assert contract.BY_NAME['/structure/state'].type == 'sensor_msgs/msg/JointState'
+        assert contract.BY_NAME['/plant/running'].qos.durability == 'transient_local'
+        assert contract.floor_names(2) == ['floor_1', 'floor_2']
+        assert len(contract.bundle_names(3)) == 5 + 3 * 3
+
+
     def case_bag_offline(tmp):
+        from mr_adaptive_control import contract
         from mr_adaptive_control.bag.offline import write_run_bag
         from mr_adaptive_control.bag.reader import open_bag
         from mr_adaptive_control.core.plant import Plant
@@ -345,7 +347,19 @@ _CHILD = textwrap.dedent(r"""
         from mr_adaptive_control.core.signals import ConstantVoltage
         result = run(Plant(), ConstantVoltage(0.0), 0.1)
         path = write_run_bag(result, {'clock_period': 0.01}, 'passive-off', tmp, name='run')
-        assert open_bag(path).topics['/structure/state'].count == 100
+        topics = open_bag(path).topics
+        assert topics['/structure/state'].count == 100 and topics['/clock'].count == 10
+        for name, info in topics.items():
+            entry = contract.BY_NAME[name]
+            assert info.type == entry.type, name
+            offered = info.qos[0]
+            assert (offered['history'], offered['depth'], offered['reliability'],
+                    offered['durability']) == (entry.qos.history, entry.qos.depth,
+                                               entry.qos.reliability, entry.qos.durability)
+        from mr_adaptive_control.scenario import run_scenario
+        _, result, _ = run_scenario('adaptive', {}, duration=0.05)
+        path = write_run_bag(result, {}, 'adaptive', tmp, name='adaptive')
+        assert open_bag(path).topics['/damper/estimate'].count == result.t.size
 
 
     def case_scenario(tmp):
@@ -384,30 +398,16 @@ _CHILD = textwrap.dedent(r"""
 """)
 
 
-def _pending(reason):
-    return pytest.mark.xfail(strict=True, reason=reason)
-
-
-CASES = [
-    'blocker', 'core', 'cdr', 'bag_reader', 'bag_report', 'bag_identify',
-    pytest.param('bag_offline', marks=_pending(
-        "bag.offline takes floor_names and the topics' types and QoS from topics (rclpy) "
-        'when it writes')),
-    'scenario', 'strategies', 'params',
-]
-
-
-def _name(case):
-    return case if isinstance(case, str) else case.values[0]
+CASES = ['blocker', 'core', 'contract', 'cdr', 'bag_reader', 'bag_report', 'bag_identify',
+         'bag_offline', 'scenario', 'strategies', 'params']
 
 
 @pytest.fixture(scope='module')
 def without_ros():
     """Return {case: None or the traceback} of every case, run in one Python without ROS."""
-    names = [_name(c) for c in CASES]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(
         [REPO_ROOT] + [p for p in os.environ.get('PYTHONPATH', '').split(os.pathsep) if p]))
-    done = subprocess.run([sys.executable, '-c', _CHILD, ROS_MODULES, *names], env=env,
+    done = subprocess.run([sys.executable, '-c', _CHILD, ROS_MODULES, *CASES], env=env,
                           capture_output=True, text=True, timeout=240, check=False)
     assert done.returncode == 0, f'the child Python failed:\n{done.stderr[-3000:]}'
     return json.loads(done.stdout.strip().splitlines()[-1])

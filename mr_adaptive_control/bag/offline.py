@@ -39,19 +39,12 @@ import time
 
 import numpy as np
 
-from mr_adaptive_control import params
+from mr_adaptive_control import __version__, contract, params
 from mr_adaptive_control.bag.msgdefs import typestore
 from mr_adaptive_control.bag.writer import BagWriter
-
-STROKE_NAME = 'damper_stroke'
-VOLTAGE_NAME = 'damper_voltage'
-
-
-def _topic(name):
-    """Return the contract Topic ``name``."""
-    from mr_adaptive_control import topics
-    return topics.BY_NAME[name]
-
+from mr_adaptive_control.contract import floor_names, STROKE_NAME, VOLTAGE_NAME
+from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
+from mr_adaptive_control.core.reference import THETA_S_NAMES
 
 def scenario_name(values):
     """Return the scenario part of a bag name: the excitation's name (a path's stem)."""
@@ -133,7 +126,6 @@ class _Cdr:
 
 def _controller_topics(strategy, values, result):
     """Return [(topic, kind, names or None, per-sample values)] the controllers publish."""
-    from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
     tel = result.telemetry
     steps = result.t.size
     v_max = float(values.get('v_max', 2.25))
@@ -155,7 +147,6 @@ def _controller_topics(strategy, values, result):
         law_topic, names = '/lqg_controller/state', ['force_command', 'estimated_x1',
                                                      'estimated_xd1']
     else:
-        from mr_adaptive_control.core.reference import THETA_S_NAMES
         law_topic, names = '/reference_controller/state', ['xi_1', 'force_command'] + list(
             THETA_S_NAMES)
     out.append(('/damper/estimate', 'state', list(ESTIMATE_FIELDS),
@@ -177,8 +168,6 @@ def write_run_bag(result, values, strategy, out_dir, name=None, scenario=None,
     ``custom_data`` adds entries (strings or JSON-able values); ``topics`` restricts the bag
     to these topic names (default: every topic the run has).
     """
-    from mr_adaptive_control import __version__
-    from mr_adaptive_control.topics import floor_names
     dt_ns = int(round(float(result.t[1] - result.t[0]) * 1e9)) if result.t.size > 1 else \
         int(round(1e9 / float(values.get('rate_hz', 1000.0))))
     path = os.path.join(os.fspath(out_dir), name or run_bag_name(values, strategy))
@@ -204,7 +193,8 @@ def write_run_bag(result, values, strategy, out_dir, name=None, scenario=None,
     os.makedirs(os.fspath(out_dir), exist_ok=True)
     with BagWriter(path, custom_data=data) as writer:
         for topic in [t for t in sensors if has[t]] + [c[0] for c in controllers]:
-            writer.add_topic(topic, _topic(topic).type, [_topic(topic).qos])
+            entry = contract.BY_NAME[topic]
+            writer.add_topic(topic, entry.type, [entry.qos])
         write = writer.write
         for k in range(result.t.size):
             ns = k * dt_ns
