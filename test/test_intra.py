@@ -1,5 +1,6 @@
 """Intra-process delivery (nodes/intra.py): once, in order, keep-last, DDS only for others."""
 
+import os
 import time
 
 import numpy as np
@@ -13,6 +14,8 @@ from mr_adaptive_control import cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.harness import Graph
 from mr_adaptive_control.nodes import intra
+from mr_adaptive_control.nodes.constant_voltage import ConstantVoltageNode
+from mr_adaptive_control.nodes.plant import PlantNode
 from mr_adaptive_control.nodes.runner import make_executor
 from mr_adaptive_control.strategies import GRAPH_NODES
 
@@ -168,6 +171,29 @@ def test_an_endless_chain_yields_to_the_executor(ctx):
           f'{longest * 1e3:.2f} ms')
     assert count[0] > 1000 and len(ticks) > 50
     assert longest < 20 * intra.DRAIN_BUDGET_S
+
+
+def _wake_topics(node):
+    """Return the hidden wake topics of this process that ``node``'s graph shows."""
+    prefix = f'/_mrac_intra/wake_{os.getpid()}_'
+    return sorted(name for name, _ in node.get_topic_names_and_types()
+                  if name.startswith(prefix))
+
+
+def test_a_node_alone_in_its_process_makes_no_wake_topic_a_composed_pair_does(ctx):
+    """Wake topics come with the first local route: none for the plant alone, one per node."""
+    c = ctx()
+    kwargs = {'context': c.context, 'use_global_arguments': False,
+              'start_parameter_services': False}
+    plant = PlantNode(**kwargs)                     # autostart: configured and active
+    c.executor.add_node(plant)
+    c.nodes.append(plant)
+    c.spin_until(lambda: False, timeout=0.5)
+    assert plant.pubs and plant.voltage_sub and not _wake_topics(plant)
+    voltage = ConstantVoltageNode(**kwargs)
+    c.executor.add_node(voltage)
+    c.nodes.append(voltage)
+    assert c.spin_until(lambda: len(_wake_topics(plant)) == 2), _wake_topics(plant)
 
 
 def _graph_run(intra_process):

@@ -15,6 +15,10 @@ delivers the queue in publishing order, each callback after the previous one ret
 at most :data:`DRAIN_BUDGET_S` of wall time before it yields to the executor (a lockstep
 graph would otherwise run inside one callback). One wake serves every message queued before
 it is handled, so a sample's fan-out costs one DDS round trip instead of one per message.
+A node gets its wake topic when a topic it subscribes to first has a publisher in this
+process too (whichever of the two is made second makes it, so it exists before the first
+message on that route): a process whose nodes exchange nothing locally, a node alone in its
+process for one, has no hidden topic.
 Callbacks made here (:func:`subscribe`, :func:`timer`) need no wake at all: what they publish
 is delivered as soon as they return, in the same executor turn (a real-time sample goes from
 the plant's timer through the controllers back to the plant without waiting in between).
@@ -69,6 +73,9 @@ class _Bus:
 
     def __init__(self):
         self.subscriptions = {}          # resolved topic -> [LocalSubscription]
+        # resolved topics with a LocalPublisher (never forgotten: at worst a wake topic made
+        # for a publisher that is gone, never a local route without one)
+        self.published = set()
         self.queue = collections.deque()
         self.wakers = {}                 # node -> _Waker
         self.armed = None                # the waker whose wake is in flight
@@ -76,10 +83,15 @@ class _Bus:
         self.in_callback = False         # a callback of :func:`delivering` is running
         self.pushed = 0                  # messages ever queued
 
-    def waker(self, node):
-        if node not in self.wakers:
-            self.wakers[node] = _Waker(node, self.drain)
-        return self.wakers[node]
+    def route(self, topic_name):
+        """Give the local subscriptions of ``topic_name`` their wake once it has a publisher."""
+        if topic_name not in self.published:
+            return
+        for sub in self.subscriptions.get(topic_name, ()):
+            if sub.wake is None:
+                if sub.node not in self.wakers:
+                    self.wakers[sub.node] = _Waker(sub.node, self.drain)
+                sub.wake = self.wakers[sub.node]
 
     def arm(self, subscription):
         # a drain or a delivering callback running now takes what is queued when it ends
@@ -123,7 +135,7 @@ class LocalSubscription:
         self.pending = collections.deque(maxlen=depth)
         self.expected = collections.OrderedDict()
         self.closed = False
-        self.wake = bus.waker(node)
+        self.wake = None                 # the node's _Waker, once a local publisher exists
 
     def push(self, data):
         self.pending.append(data)
@@ -155,6 +167,8 @@ class LocalPublisher:
         self.dds = publisher
         self.topic_name = publisher.topic_name
         self._local = bus.subscriptions.setdefault(self.topic_name, [])
+        bus.published.add(self.topic_name)
+        bus.route(self.topic_name)
         #: messages also written to DDS (for readers outside the registry)
         self.dds_writes = 0
 
@@ -246,6 +260,7 @@ def subscribe(node, msg_class, name, callback, qos):
     sub = node.create_subscription(msg_class, name, delivering(node, local.from_dds), qos,
                                    raw=True)
     bus.subscriptions.setdefault(sub.topic_name, []).append(local)
+    bus.route(sub.topic_name)
     return sub
 
 
@@ -258,7 +273,7 @@ def release(node):
         for sub in [s for s in subs if s.node is node]:
             sub.closed = True
             subs.remove(sub)
-            if bus.armed is sub.wake:
+            if sub.wake is not None and bus.armed is sub.wake:
                 bus.armed = None
     waker = bus.wakers.pop(node, None)
     if waker is not None:                   # a configure after a cleanup makes a new one
