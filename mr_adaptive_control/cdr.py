@@ -67,6 +67,16 @@ class _Blob:
         data, self.data = self.data, b''
         return data
 
+    def take_before_doubles(self, n):
+        """Add the length of a float64[] of ``n``; return the bytes so far, skip the entries."""
+        self.align(4)
+        self.add(_U32.pack(n))
+        if n:
+            self.align(8)
+        data = self.take()
+        self.offset += 8 * n
+        return data
+
 
 class JointStateEncoder:
     """
@@ -86,21 +96,9 @@ class JointStateEncoder:
         blob.add(_U32.pack(len(names)))
         for name in names:
             blob.add(_cdr_string(name, blob.offset))
-        blob.align(4)
-        blob.add(_U32.pack(n_position))
-        if n_position:
-            blob.align(8)
-        head = blob.take()
-        blob.offset += 8 * n_position
-        blob.align(4)
-        blob.add(_U32.pack(n_velocity))
-        if n_velocity:
-            blob.align(8)
-        middle = blob.take()
-        blob.offset += 8 * n_velocity
-        blob.align(4)
-        blob.add(_U32.pack(0))
-        tail = blob.take()
+        head = blob.take_before_doubles(n_position)
+        middle = blob.take_before_doubles(n_velocity)
+        tail = blob.take_before_doubles(0)                  # effort: empty
         self._struct = struct.Struct(f'<4siI{len(head)}s{n_position}d{len(middle)}s'
                                      f'{n_velocity}d{len(tail)}s')
         self._head, self._middle, self._tail = head, middle, tail

@@ -123,13 +123,15 @@ def _write_number(path, value):
 
 
 @contextlib.contextmanager
-def idle_polling(ns, path=HALT_POLL_PATH):
+def idle_polling(ns, path=HALT_POLL_PATH, tune=True):
     """
     Run the block with the guest's idle vCPUs polling up to ``ns`` before they halt.
 
     A machine setting, like SCHED_FIFO a lab would make on a real-time VM; it is restored at
-    the end. Nothing changes if ``ns`` is None, the guest has no haltpoll driver, or the
-    write is refused (not root). Yields the setting in force, as text.
+    the end. Nothing changes if ``ns`` is None, the guest has no haltpoll driver, the write
+    is refused (not root), or ``tune`` is false (the block runs under the machine's own
+    setting, marked "not tuned" where tuning would set ``ns``). Yields the setting in force,
+    as text.
     """
     try:
         before = _read_number(path)
@@ -138,6 +140,9 @@ def idle_polling(ns, path=HALT_POLL_PATH):
         return
     if ns is None or ns == before:
         yield f'{before} ns'
+        return
+    if not tune:
+        yield f'{before} ns, not tuned'
         return
     try:
         _write_number(path, ns)
@@ -148,24 +153,6 @@ def idle_polling(ns, path=HALT_POLL_PATH):
         yield f'{ns} ns (was {before}, restored after)'
     finally:
         _write_number(path, before)
-
-
-@contextlib.contextmanager
-def idle_polling_left_as_is(ns, path=HALT_POLL_PATH):
-    """
-    Run the block under the machine's own guest halt polling; never write it.
-
-    Yields the setting in force, as text, marked "not tuned" where tuning would set ``ns``.
-    """
-    try:
-        before = _read_number(path)
-    except (OSError, ValueError):
-        yield 'no haltpoll cpuidle driver'
-        return
-    if ns is None or ns == before:
-        yield f'{before} ns'
-    else:
-        yield f'{before} ns, not tuned'
 
 
 class HostTuning:
@@ -182,9 +169,7 @@ class HostTuning:
 
     def idle_polling(self, ns):
         """Return the context of a block under guest halt polling ``ns`` (None: as it is)."""
-        if self.enabled:
-            return idle_polling(ns, self.path)
-        return idle_polling_left_as_is(ns, self.path)
+        return idle_polling(ns, self.path, tune=self.enabled)
 
     def note(self, ns):
         """Return the line saying the host was not tuned and what the flag would change."""

@@ -43,7 +43,7 @@ from mr_adaptive_control.bag.writer import BagWriteError, BagWriter
 from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes import intra, parameters, process
-from mr_adaptive_control.nodes.runner import make_executor
+from mr_adaptive_control.nodes.runner import make_executor, run_main
 
 
 class RecorderError(RuntimeError):
@@ -349,44 +349,29 @@ def _drain(executor, drain_time=0.3):
         executor.spin_once(timeout_sec=0.02)
 
 
+def _record(stack):
+    """Record until SIGINT/SIGTERM (the body of :func:`main`)."""
+    # the bag is opened now: from here a signal must not cut its writing short
+    process.quiet()
+    executor = make_executor()
+    stack.callback(executor.shutdown, timeout_sec=1.0)
+    node = RecorderNode(stop=process.requested)
+    stack.callback(node.destroy_node)
+    executor.add_node(node)
+    while not process.requested() and rclpy.ok():
+        executor.spin_once(timeout_sec=0.05)
+    _drain(executor)
+    node.close()
+
+
 def main(args=None):
-    """Run the recorder as a process; exit 0 on SIGINT/SIGTERM, 2 on a bad configuration."""
-    args = sys.argv if args is None else args
-    previous = process.install()
-    node = None
-    executor = None
-    code = 0
-    try:
-        try:
-            rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        except Exception as exc:  # noqa: B902 - bad --ros-args
-            print(f'recorder: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
-            return 2
-        # the bag is opened now: from here a signal must not cut its writing short
-        process.quiet()
-        node = RecorderNode(stop=process.requested)
-        executor = make_executor()
-        executor.add_node(node)
-        while not process.requested() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-        _drain(executor)
-        node.close()
-    except KeyboardInterrupt:                   # process.StopRequested in rclpy.init
-        code = 0
-    except (RecorderError, ParameterException, ValueError, TypeError) as exc:
-        if not process.requested():         # stopped while waiting for topics: not an error
-            print(f'recorder: {exc}'.splitlines()[0], file=sys.stderr)
-            code = 2
-    finally:
-        process.quiet()
-        if node is not None:
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if rclpy.ok():
-            rclpy.shutdown()
-        process.restore(previous)
-    return code
+    """
+    Run the recorder as a process; exit 0 on SIGINT/SIGTERM, 2 on a bad configuration.
+
+    Stopped while it waits for its topics is not an error: exit 0 and no message.
+    """
+    return run_main('recorder', _record,
+                    (RecorderError, ParameterException, ValueError, TypeError), args)
 
 
 if __name__ == '__main__':

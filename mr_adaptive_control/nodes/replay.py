@@ -40,7 +40,7 @@ from mr_adaptive_control.bag.reader import BagError, open_bag
 from mr_adaptive_control.cdr import header_stamp_ns
 from mr_adaptive_control.nodes import parameters, process
 from mr_adaptive_control.nodes.recorder import message_class, RecorderError
-from mr_adaptive_control.nodes.runner import make_executor
+from mr_adaptive_control.nodes.runner import make_executor, run_main
 
 REPLAY_DEPTH = 1000
 CLOCK_TOPIC = '/clock'
@@ -306,46 +306,29 @@ def replay(bag_path, rate=1.0, start=0.0, topics=None, remap=None, loop=False, c
         context.try_shutdown()
 
 
+def _replay(stack):
+    """Replay the bag of the ROS parameters (the body of :func:`main`)."""
+    node = rclpy.create_node('replay')
+    stack.callback(node.destroy_node)
+    values = parameters.declare(node, params.NODES['replay'])
+    if not values['bag']:
+        raise ReplayError('parameter bag (the bag to replay) is required')
+    player = Player(
+        node, values['bag'], rate=values['rate'], start=values['start'],
+        topics=[t for t in values['topics'] if t] or None,
+        remap=parse_remaps(values['remap']), loop=values['loop'], clock=values['clock'],
+        clock_hz=values['clock_hz'], wait_for_subscribers=values['wait_for_subscribers'],
+        pace_topic=values['pace_topic'] or None, pace_timeout=values['pace_timeout'],
+        warn=lambda text: print(f'replay: warning: {text}', file=sys.stderr))
+    process.quiet(on_stop=player.stop)
+    counts = player.run()
+    node.get_logger().info(f'replayed {sum(counts.values())} messages')
+
+
 def main(args=None):
     """Run ``replay`` with ROS parameters (bag, rate, start, topics, remap, loop, clock...)."""
-    args = sys.argv if args is None else args
-    previous = process.install()
-    node = None
-    code = 0
-    try:
-        try:
-            rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        except Exception as exc:  # noqa: B902 - bad --ros-args
-            print(f'replay: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
-            return 2
-        node = rclpy.create_node('replay')
-        values = parameters.declare(node, params.NODES['replay'])
-        if not values['bag']:
-            raise ReplayError('parameter bag (the bag to replay) is required')
-        player = Player(
-            node, values['bag'], rate=values['rate'], start=values['start'],
-            topics=[t for t in values['topics'] if t] or None,
-            remap=parse_remaps(values['remap']), loop=values['loop'], clock=values['clock'],
-            clock_hz=values['clock_hz'], wait_for_subscribers=values['wait_for_subscribers'],
-            pace_topic=values['pace_topic'] or None, pace_timeout=values['pace_timeout'],
-            warn=lambda text: print(f'replay: warning: {text}', file=sys.stderr))
-        process.quiet(on_stop=player.stop)
-        counts = player.run()
-        node.get_logger().info(f'replayed {sum(counts.values())} messages')
-    except KeyboardInterrupt:                   # process.StopRequested while starting
-        code = 0
-    except (ReplayError, BagError, RecorderError, ParameterException, ValueError,
-            TypeError) as exc:
-        print(f'replay: {exc}'.splitlines()[0], file=sys.stderr)
-        code = 2
-    finally:
-        process.quiet()
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-        process.restore(previous)
-    return code
+    return run_main('replay', _replay, (ReplayError, BagError, RecorderError,
+                                        ParameterException, ValueError, TypeError), args)
 
 
 if __name__ == '__main__':

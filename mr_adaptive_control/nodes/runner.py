@@ -14,6 +14,7 @@ SCHED_FIFO at that priority, set before ``rclpy.init`` so the middleware's threa
 invalid configuration, and exits 0 on SIGINT/SIGTERM at any moment (``nodes/process.py``).
 """
 
+import contextlib
 import gc
 import os
 import sys
@@ -81,6 +82,55 @@ def real_time_priority(env=None):
     return priority
 
 
+def init_rclpy(prog, args):
+    """
+    Initialise rclpy with ``args``, its signal handlers left to ``nodes/process.py``.
+
+    Returns False, after one line on stderr, when rclpy refuses the arguments (bad
+    ``--ros-args``).
+    """
+    try:
+        rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: B902 - bad --ros-args etc.
+        print(f'{prog}: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
+        return False
+    return True
+
+
+def run_main(prog, body, errors, args=None):
+    """
+    Run ``body(stack)`` as the main of executable ``prog``; return its exit code.
+
+    Signals are handled as ``nodes/process.py`` describes; rclpy is initialised with ``args``
+    (default ``sys.argv``; refused ones: exit 2). ``body`` registers on ``stack`` (an
+    ``ExitStack``) what must be destroyed, which happens after :func:`process.quiet` and
+    before rclpy's shutdown, last registered first. Exit codes: 0 when ``body`` returns or on
+    SIGINT/SIGTERM; 2 on an exception of ``errors``, with ``prog: <its first line>`` on
+    stderr unless a stop was requested (then it is the stop's doing, not an error).
+    """
+    args = sys.argv if args is None else args
+    previous = process.install()
+    stack = contextlib.ExitStack()
+    code = 0
+    try:
+        if not init_rclpy(prog, args):
+            return 2
+        body(stack)
+    except KeyboardInterrupt:                   # process.StopRequested while starting
+        code = 0
+    except errors as exc:
+        if not process.requested():
+            print(f'{prog}: {exc}'.splitlines()[0], file=sys.stderr)
+            code = 2
+    finally:
+        process.quiet()
+        stack.close()
+        if rclpy.ok():
+            rclpy.shutdown()
+        process.restore(previous)
+    return code
+
+
 def run_nodes(factories, args=None, prog=None):
     """
     Create the nodes of ``factories`` (callables taking no argument) and spin them.
@@ -112,10 +162,7 @@ def _run_nodes(factories, args, prog):
     executor = None
     code = 0
     try:
-        try:
-            rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        except Exception as exc:  # noqa: B902 - bad --ros-args etc.
-            print(f'{prog}: invalid arguments: {exc}'.splitlines()[0], file=sys.stderr)
+        if not init_rclpy(prog, args):
             return 2
         for factory in factories:
             if process.requested():
