@@ -46,6 +46,7 @@ from mr_adaptive_control.contract import floor_names, STROKE_NAME, VOLTAGE_NAME
 from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 from mr_adaptive_control.core.reference import THETA_S_NAMES
 
+
 def scenario_name(values):
     """Return the scenario part of a bag name: the excitation's name (a path's stem)."""
     excitation = str(values.get('excitation', 'run')) or 'none'
