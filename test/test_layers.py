@@ -37,13 +37,14 @@ PACKAGE_DIR = os.path.join(REPO_ROOT, PACKAGE)
 LAYERS = {
     'core': (PACKAGE, f'{PACKAGE}.core', f'{PACKAGE}.core.*'),
     'offline': tuple(f'{PACKAGE}.{name}' for name in (
-        'scenario', 'strategies', 'params', 'builders', 'contract', 'cdr', 'bag', 'bag.*')),
+        'scenario', 'strategies', 'params', 'builders', 'contract', 'cdr', 'bag', 'bag.*',
+        'study', 'study.*')),
     'topics': (f'{PACKAGE}.topics', f'{PACKAGE}.bag.samples'),
     'nodes': (f'{PACKAGE}.nodes', f'{PACKAGE}.nodes.*'),
     'harness': (f'{PACKAGE}.harness', f'{PACKAGE}.harness.*'),
     'tools': tuple(f'{PACKAGE}.{name}' for name in (
         '__main__', 'cli', 'bag.commands', 'bag.robustness', 'shipped_bags', 'benchmarks',
-        'benchmarks.*', 'netns')),
+        'benchmarks.*', 'netns', 'study.command')),
 }
 ORDER = list(LAYERS)
 
@@ -376,6 +377,17 @@ _CHILD = textwrap.dedent(r"""
         assert np.all(np.isfinite(run(plant, controller, 0.1).voltage))
 
 
+    def case_study(tmp):
+        from mr_adaptive_control.study import command
+        from mr_adaptive_control.study.spec import parse_study
+        study = parse_study({'records': ['el-centro'], 'duration': 1.5,
+                             'strategies': ['adaptive', 'lqg']}, tmp, 'no-ros')
+        outcome = command.run(study, tmp, workers=0, bag_dir=tmp + 'bags')
+        assert outcome['computed'] == 3 and not outcome['failed']
+        assert os.path.isfile(os.path.join(tmp, 'results.parquet'))
+        assert len(os.listdir(tmp + 'bags')) == 3
+
+
     def case_params(tmp):
         from mr_adaptive_control import builders, params
         values = params.validate({'v_max': 2, 'identifier.force_max': 4.0e4})
@@ -399,7 +411,7 @@ _CHILD = textwrap.dedent(r"""
 
 
 CASES = ['blocker', 'core', 'contract', 'cdr', 'bag_reader', 'bag_report', 'bag_identify',
-         'bag_offline', 'scenario', 'strategies', 'params']
+         'bag_offline', 'scenario', 'strategies', 'params', 'study']
 
 
 @pytest.fixture(scope='module')
