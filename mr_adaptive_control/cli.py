@@ -2,8 +2,10 @@
 ``mrac``: the package's command-line tool (also ``python -m mr_adaptive_control``).
 
 Subcommands: ``simulate`` (one scenario offline, or through the node graph with ``--graph``),
-``frf`` (frequency responses), ``demo`` (the El Centro comparison table), ``bench``
-(simulated seconds per wall second and per-update costs), ``params`` (the parameter schema).
+``frf`` (frequency responses), ``demo`` (the El Centro comparison table), ``study`` (a study
+file of many runs, on Dask), ``robustness`` (the shipped robustness study), ``bench``
+(simulated seconds per wall second and per-update costs), ``params`` (the parameter schema)
+and the bag commands.
 Errors print one line on stderr and exit with code 2.
 """
 
