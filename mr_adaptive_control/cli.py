@@ -388,6 +388,9 @@ def build_parser():
     bench.add_argument('--startup', type=int, metavar='N',
                        help='only the start-up rows: seconds from exec until an executable is'
                        ' in the graph, N starts per discovery setting')
+    bench.add_argument('--study', action='store_true',
+                       help='only the study rows: runs per minute of 30 s adaptive runs on a '
+                       'local Dask cluster of 1 and 2 workers, beside the compiled loop')
     bench.add_argument('--tune-host', action='store_true',
                        help="let the real-time rows change a machine setting: the KVM guest's"
                        ' idle polling (/sys/module/haltpoll/parameters/guest_halt_poll_ns, '

@@ -1,9 +1,9 @@
 """
-``mrac bench``: the offline part, then the node-graph part, one table; the results as JSON.
+``mrac bench``: the offline part, the study rows, then the node-graph part; results as JSON.
 
 Every figure is measured in this run, beside a floor measured in the same run (see
-:mod:`.offline` and :mod:`.graph`). ``--series N`` and ``--startup N`` run only their rows
-(:func:`.graph.series`, :mod:`.startup`). The host's settings are changed only with
+:mod:`.offline`, :mod:`.study` and :mod:`.graph`). ``--series N``, ``--startup N`` and
+``--study`` run only their rows (:func:`.graph.series`, :mod:`.startup`, :mod:`.study`). The host's settings are changed only with
 ``--tune-host``.
 """
 
@@ -11,7 +11,7 @@ import json
 import os
 import time
 
-from mr_adaptive_control.benchmarks import graph, offline, startup
+from mr_adaptive_control.benchmarks import graph, offline, startup, study
 
 #: Wall seconds the whole ``mrac bench`` may take (under 5 minutes), with a margin for
 #: start-up and the last row's overrun.
@@ -24,10 +24,15 @@ def main(args):
         return _series(args)
     if args.startup is not None:
         return _startup(args)
+    if args.study:
+        results = {'cores': os.cpu_count()}
+        study.study_rows(results, 20 if args.quick else 150)
+        return _write(results, args.output)
     begin = time.monotonic()
     seconds = 3.0 if args.quick else 30.0
     results = {'cores': os.cpu_count(), 'simulated_seconds': seconds}
     offline.offline_rows(results, seconds, 2000 if args.quick else 20000)
+    study.study_rows(results, 10 if args.quick else 60)
     # the whole run stays under 5 minutes: the graph part gets what the offline part left
     budget = None if args.quick else max(60.0, TOTAL_BUDGET_S - (time.monotonic() - begin))
     results['graph'] = graph.run(quick=args.quick, budget_s=budget, tune_host=args.tune_host)

@@ -21,9 +21,9 @@ Keys (all but ``records`` optional)::
     out: out/study                    # default output folder
 
 A study makes records x amplitudes x dampers x variants x seeds x strategies runs, plus the
-uncontrolled run each of them is normalised by (one per distinct plant and record: sensor
-noise and voltage faults cannot change an uncontrolled structure, so those variants share
-it). Any departure from this raises one ConfigError naming the key and the rule.
+uncontrolled run each of them is normalised by (one per distinct plant and record: the
+controllers' parameters, sensor noise and voltage faults cannot change an uncontrolled
+structure, so the variants that change only those share it). Any departure from this raises one ConfigError naming the key and the rule.
 """
 
 from dataclasses import dataclass
@@ -45,6 +45,10 @@ STUDY_KEYS = ('title', 'records', 'time_scale', 'delay', 'control_start', 'durat
 VARIANT_KEYS = ('damper', 'structure_error', 'noise', 'voltage_delay', 'voltage_drop')
 #: The strategy every run is normalised by.
 REFERENCE = 'none'
+#: The parameters an uncontrolled run depends on: the plant's, without its sensor noise and
+#: voltage faults.
+PLANT_PARAMETERS = frozenset(name for name in params.NODES['plant']
+                             if not name.startswith(('noise.', 'fault.')))
 
 
 @dataclass(frozen=True)
@@ -141,10 +145,11 @@ class Study:
         dt = 1.0 / values[REFERENCE]['rate_hz']
         duration = self.duration or self._default_duration(values[REFERENCE], record, dt)
         noise = float(options.get('noise', 0.0))
-        # Sensor noise and voltage faults cannot move an uncontrolled structure: its run
-        # leaves them out, so the variants that only change them share one reference.
+        # The uncontrolled run is the plant's alone: the controllers' parameters, sensor
+        # noise and voltage faults cannot move it, so the variants that change only those
+        # share one reference.
         defaults = strategies.default_values()
-        quiet = {k: defaults[k] if k.startswith(('noise.', 'fault.')) else v
+        quiet = {k: v if k in PLANT_PARAMETERS else defaults[k]
                  for k, v in values[REFERENCE].items()}
         reference = run_key(REFERENCE, quiet, 0.0, record.digest, duration, dt)
         labels = {'record': record.name, 'amplitude': float(amplitude),
