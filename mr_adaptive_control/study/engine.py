@@ -20,6 +20,10 @@ from mr_adaptive_control.study.runs import execute
 
 #: Tasks submitted per worker thread at a time: enough to keep every worker busy.
 IN_FLIGHT_PER_WORKER = 4
+#: The workers' environment: glibc gives a thread other than the main one (a worker runs its
+#: tasks in one) its own malloc arena, which returns each run's arrays to the system and
+#: faults them in again on the next run, 15-20 % of a run; one arena keeps them.
+WORKER_ENVIRONMENT = {'MALLOC_ARENA_MAX': '1'}
 #: Seconds between two saves of the results (and at most this much work is lost to SIGKILL).
 SAVE_EVERY = 2.0
 
@@ -146,6 +150,7 @@ def dask_client(scheduler=None, workers=None):
         return
     count = workers or os.cpu_count() or 1
     with LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                      dashboard_address=None, silence_logs=logging.ERROR,
+                      env=WORKER_ENVIRONMENT) as cluster, \
             Client(cluster) as client:
         yield client
