@@ -1,0 +1,18 @@
+# An incremental study to start from (mrac study config/studies/example.yaml): three
+# strategies on El Centro x5 and three synthetic Kanai-Tajimi records, at three amplitudes,
+# nominal and with 3 samples of voltage delay. The keys: mr_adaptive_control/study/spec.py.
+title: example
+records:
+  - {source: el-centro, name: El Centro x5, time_scale: 5.0}
+  - {source: kanai-tajimi, count: 3, seed: 1, duration: 20.0, pga: 3.0}   # seeds 1, 2, 3
+  # - records/*.AT2          # your PEER NGA-West2 files (paths are from this file's folder)
+amplitudes: [0.5, 1.0, 1.5]
+strategies: [adaptive, lqg, passive-on]
+dampers: [seed]
+variants:
+  nominal: {}
+  delay 3 samples: {voltage_delay: 3}
+seeds: [0]
+parameters: {}               # overrides of every run by parameter name (mrac params)
+story_heights: [1.0, 1.0, 1.0]
+out: out/example
