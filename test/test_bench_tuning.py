@@ -16,7 +16,7 @@ import pytest
 
 from mr_adaptive_control import cli
 from mr_adaptive_control.benchmarks import children, floors, host, lockstep, offline
-from mr_adaptive_control.benchmarks import real_time, recorder
+from mr_adaptive_control.benchmarks import real_time, recorder, study
 
 
 class _SysFiles:
@@ -70,12 +70,21 @@ def _bag(*args, **kwargs):
             'payload_bytes_per_simulated_s': 2e5}
 
 
+def _study_rate(workers, runs):
+    memory = {'client_mb': 300.0, 'workers_mb': [280.0] * workers}
+    return {'workers': workers, 'runs': runs, 'steady_s': 1.0, 'runs_per_minute': 400.0 * workers,
+            'cluster_start_s': 1.0, 'warm_up_s': 1.0, 'spec_ms_per_run': 1.0,
+            'memory': {'1': memory, str(runs): memory}}
+
+
 @pytest.fixture
 def sys_files(monkeypatch, tmp_path):
     """Stub every measurement of ``mrac bench``; return the /sys stand-in."""
     stubs = [(offline, 'structure_floor', lambda *a: 100.0),
              (offline, 'offline_speed', lambda *a: 50.0),
              (offline, 'update_costs', lambda samples: {'fully adaptive loop': 10.0}),
+             (study, 'loop_floor', lambda *a: 0.1),
+             (study, 'study_rate', _study_rate),
              (floors, 'pingpong_floor', lambda *a: 10000.0),
              (lockstep, 'lockstep_speed', lambda *a: (5.0, 200.0)),
              (floors, 'pipeline_floor', _real_time_row),

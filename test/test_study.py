@@ -308,3 +308,12 @@ def test_the_robustness_study_reproduces_the_readme_table(tmp_path):
         assert f"{row['peak_drift_ratio']:.2f}" == drift
         assert cli._number(row['force_tracking_nrmse'], '.2f') == tracking
         assert cli._number(row['peak_force_command'], '.0f') == peak
+
+
+def test_the_bench_row_measures_the_study_engine():
+    """A short ``mrac bench --study`` row: every run through Dask, memory sampled twice."""
+    from mr_adaptive_control.benchmarks import study as bench
+    row = bench.study_rate(2, 4)
+    assert row['runs'] == 4 and row['runs_per_minute'] > 0.0
+    assert sorted(row['memory'], key=int) == ['1', '4']
+    assert all(len(sample['workers_mb']) == 2 for sample in row['memory'].values())
