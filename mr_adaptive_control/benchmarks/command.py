@@ -3,8 +3,8 @@
 
 Every figure is measured in this run, beside a floor measured in the same run (see
 :mod:`.offline`, :mod:`.study` and :mod:`.graph`). ``--series N``, ``--startup N`` and
-``--study`` run only their rows (:func:`.graph.series`, :mod:`.startup`, :mod:`.study`). The host's settings are changed only with
-``--tune-host``.
+``--study`` run only their rows (:func:`.graph.series`, :mod:`.startup`, :mod:`.study`).
+The host's settings are changed only with ``--tune-host``.
 """
 
 import json
