@@ -5,8 +5,10 @@ The benchmark study is a sweep of the reference controller's sliding gain kappa:
 30 s of El Centro x5 with the fully adaptive loop, no bags, sharing one uncontrolled
 reference. It runs through the study engine (tasks on a local Dask cluster, results saved as
 parts, as ``mrac study`` does) with one worker and then with two. The floor, measured in the
-same run: the compiled closed loop alone for one such run, in this process; it bounds what
-W workers can do, W x 60 / t_loop runs per minute. Cluster start-up (and each worker's
+same run, just before each row: the compiled closed loop alone for one such run, in this
+process; it bounds what W workers can do, W x 60 / t_loop runs per minute. (This VM's speed
+drifts by tens of per cent within minutes, so each row has its own floor, and the scaling
+efficiency is given both as measured and against the floors.) Cluster start-up (and each worker's
 first run, which loads the compiled kernels) is timed apart from the steady rate. Memory:
 the client's and the workers' resident set size after a quarter and after all of the runs.
 """
@@ -58,6 +60,12 @@ def _rss_mb():
     return psutil.Process().memory_info().rss / 2 ** 20
 
 
+def _cpu_s():
+    """Return this process's CPU seconds (the client's and, in it, the local scheduler's)."""
+    times = os.times()
+    return times.user + times.system
+
+
 class _Sampler:
     """A Progress stand-in that notes when runs finish and samples memory at a quarter."""
 
@@ -93,29 +101,34 @@ def study_rate(workers, runs):
             engine.run_on_dask(warm, records, store, study.story_heights, client)
             warm_s = time.perf_counter() - started - up
             sampler = _Sampler(client, len(specs) - len(warm))
-            begin = time.perf_counter()
+            begin, cpu = time.perf_counter(), _cpu_s()
             engine.run_on_dask(specs[len(warm):], records, store, study.story_heights,
                                client, progress=sampler)
-            steady = time.perf_counter() - begin
+            steady, cpu = time.perf_counter() - begin, _cpu_s() - cpu
     return {'workers': workers, 'runs': sampler.done, 'steady_s': steady,
             'runs_per_minute': 60.0 * sampler.done / steady, 'cluster_start_s': up,
             'warm_up_s': warm_s, 'spec_ms_per_run': 1e3 * spec_s / len(specs),
+            'client_cpu_ms_per_run': 1e3 * cpu / sampler.done,
             'memory': {str(k): v for k, v in sampler.memory.items()}}
 
 
 def study_rows(results, runs_per_worker, out=print):
     """Measure the study rows into ``results['study']``; print their table."""
-    floor = loop_floor()
-    rows = [study_rate(workers, runs_per_worker * workers) for workers in (1, 2)]
+    rows = []
+    for workers in (1, 2):
+        floor = loop_floor()
+        rows.append(dict(study_rate(workers, runs_per_worker * workers), loop_s=floor))
     efficiency = rows[1]['runs_per_minute'] / (2.0 * rows[0]['runs_per_minute'])
-    results['study'] = {'loop_s': floor, 'rows': rows, 'efficiency_1_to_2': efficiency}
-    out(f'study on Dask: {SECONDS:g} s runs of El Centro x5, fully adaptive, no bags; the '
-        f'compiled loop alone takes {1e3 * floor:.0f} ms a run here')
-    out('| workers | runs | runs per minute | floor: W x 60 s / loop | ratio to floor '
-        '| cluster start + warm-up (s) | client / worker RSS at 1/4 -> end (MB) | goal |')
-    out('|---|---|---|---|---|---|---|---|')
+    against_floor = efficiency * rows[1]['loop_s'] / rows[0]['loop_s']
+    results['study'] = {'rows': rows, 'efficiency_1_to_2': efficiency,
+                        'efficiency_1_to_2_against_floors': against_floor}
+    out(f'study on Dask: {SECONDS:g} s runs of El Centro x5, fully adaptive, no bags')
+    out('| workers | runs | runs per minute | loop alone (ms) | floor: W x 60 s / loop '
+        '| ratio to floor | client + scheduler CPU per run (ms) | cluster start + warm-up (s) '
+        '| client / worker RSS at 1/4 -> end (MB) | goal |')
+    out('|---|---|---|---|---|---|---|---|---|---|')
     for row in rows:
-        ideal = row['workers'] * 60.0 / floor
+        ideal = row['workers'] * 60.0 / row['loop_s']
         quarter, end = (row['memory'][k] for k in sorted(row['memory'], key=int))
         memory = (f'{quarter["client_mb"]:.0f} -> {end["client_mb"]:.0f} / '
                   f'{max(quarter["workers_mb"]):.0f} -> {max(end["workers_mb"]):.0f}')
@@ -124,9 +137,11 @@ def study_rows(results, runs_per_worker, out=print):
             met = row['runs_per_minute'] >= GOAL_RUNS_PER_MINUTE
             goal = f'>= {GOAL_RUNS_PER_MINUTE:.0f}/min: {"met" if met else "missed"}'
         out(f'| {row["workers"]} | {row["runs"]} | {row["runs_per_minute"]:.0f} | '
-            f'{ideal:.0f} | {row["runs_per_minute"] / ideal:.2f} | '
+            f'{1e3 * row["loop_s"]:.0f} | {ideal:.0f} | {row["runs_per_minute"] / ideal:.2f} | '
+            f'{row["client_cpu_ms_per_run"]:.1f} | '
             f'{row["cluster_start_s"]:.1f} + {row["warm_up_s"]:.1f} | {memory} | {goal} |')
     met = efficiency >= GOAL_EFFICIENCY
-    out(f'scaling efficiency 1 -> 2 workers: {100 * efficiency:.0f} % (goal >= '
-        f'{100 * GOAL_EFFICIENCY:.0f} %: {"met" if met else "missed"})')
+    out(f'scaling efficiency 1 -> 2 workers: {100 * efficiency:.0f} % as measured, '
+        f'{100 * against_floor:.0f} % against the floors (goal >= {100 * GOAL_EFFICIENCY:.0f} '
+        f'%: {"met" if met else "missed"})')
     return results['study']
