@@ -1,8 +1,8 @@
 """
 Running a study's runs: serially in this process, or on Dask (a local cluster or a given one).
 
-On Dask every run is one task with the run's key as its Dask key; a task holds its RunSpec
-and its ground motion, so workers need only the package, no shared file system. At most
+On Dask a task is a batch of consecutive runs (:func:`batch_size`); it holds their RunSpecs
+and ground motions, so workers need only the package, no shared file system. At most
 :data:`IN_FLIGHT_PER_WORKER` tasks per worker thread are submitted at a time and results are
 saved as they come (:class:`store.ResultStore`), so the client's memory does not grow with the
 number of runs. A worker that dies takes its tasks with it; the scheduler gives them to
@@ -20,6 +20,11 @@ from mr_adaptive_control.study.runs import execute
 
 #: Tasks submitted per worker thread at a time: enough to keep every worker busy.
 IN_FLIGHT_PER_WORKER = 4
+#: Runs per task at most: Dask costs its client and scheduler ~5 ms of CPU per task, a 30 s
+#: adaptive run ~130 ms of a worker's; 8 runs a task make that 0.6 ms a run.
+MAX_RUNS_PER_TASK = 8
+#: Tasks per worker thread at least (when there are runs enough), for the load balance.
+TASKS_PER_THREAD = 8
 #: The workers' environment: glibc gives a thread other than the main one (a worker runs its
 #: tasks in one) its own malloc arena, which returns each run's arrays to the system and
 #: faults them in again on the next run, 15-20 % of a run; one arena keeps them.
@@ -94,28 +99,31 @@ def run_on_dask(specs, records, store, story_heights, client, bag_dir=None, prog
     """Compute ``specs`` on the Dask cluster of ``client``, saving results as they come."""
     from distributed import as_completed
     threads = max(1, sum(client.nthreads().values()))
-    todo = iter(specs)
+    size = batch_size(len(specs), threads)
+    batches = (specs[i:i + size] for i in range(0, len(specs), size))
     by_key = {}
 
     def submit():
-        spec = next(todo, None)
-        if spec is None:
+        batch = next(batches, None)
+        if batch is None:
             return None
-        by_key[spec.key] = spec
-        return client.submit(execute, spec, records[spec.record].motion, story_heights,
-                             bag_dir, key=f'mrac-run-{spec.key}', pure=False)
+        key = f'mrac-runs-{batch[0].key}-{len(batch)}'
+        by_key[key] = batch
+        motions = {spec.record: records[spec.record].motion for spec in batch}
+        return client.submit(execute_batch, batch, motions, story_heights, bag_dir, key=key,
+                             pure=False)
 
     first = [f for f in (submit() for _ in range(IN_FLIGHT_PER_WORKER * threads)) if f]
     running = as_completed(first)
     saved = time.monotonic()
     try:
         for future in running:
-            spec = by_key.pop(future.key[len('mrac-run-'):])
-            outcome = _outcome(future, spec)
+            batch = by_key.pop(future.key)
+            for spec, outcome in zip(batch, _outcomes(future, batch)):
+                store.add(spec, outcome)
+                if progress is not None:
+                    progress.update(outcome['error'] is not None)
             future.release()
-            store.add(spec, outcome)
-            if progress is not None:
-                progress.update(outcome['error'] is not None)
             following = submit()
             if following is not None:
                 running.add(following)
@@ -126,13 +134,28 @@ def run_on_dask(specs, records, store, story_heights, client, bag_dir=None, prog
         store.flush()
 
 
-def _outcome(future, spec):
-    """Return the task's outcome; a task Dask gave up on (e.g. its workers died) is an error."""
+def batch_size(runs, threads):
+    """
+    Return the runs per Dask task.
+
+    Enough to make Dask's own cost per run small, few enough that every worker thread still
+    gets :data:`TASKS_PER_THREAD` tasks to balance the load.
+    """
+    return max(1, min(MAX_RUNS_PER_TASK, runs // (threads * TASKS_PER_THREAD)))
+
+
+def execute_batch(specs, motions, story_heights, bag_dir=None):
+    """Run ``specs`` one after the other (:func:`runs.execute`); return their outcomes."""
+    return [execute(spec, motions[spec.record], story_heights, bag_dir) for spec in specs]
+
+
+def _outcomes(future, batch):
+    """Return the task's outcomes; a task Dask gave up on (e.g. its workers died) fails all."""
     try:
         return future.result()
-    except Exception as exc:        # the task, not the run, failed: record it, go on
-        return {'key': spec.key, 'measures': None, 'seconds': 0.0,
-                'error': f'{type(exc).__name__} on Dask: {exc}'}
+    except Exception as exc:        # the task, not the runs, failed: record it, go on
+        return [{'key': spec.key, 'measures': None, 'seconds': 0.0,
+                 'error': f'{type(exc).__name__} on Dask: {exc}'} for spec in batch]
 
 
 @contextlib.contextmanager
