@@ -55,7 +55,8 @@ def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=None):
     """
     Run what ``study`` still lacks in ``out`` and write its outputs; return the counts.
 
-    Returns {'runs', 'computed', 'failed', 'rows'} (``rows``: the table's rows as dicts).
+    Returns {'runs', 'computed', 'failed', 'rows'}: ``rows`` are the table's rows as dicts,
+    without the parameters (those are in the tables only).
     """
     specs = study.runs()
     results = store_mod.ResultStore(out)
@@ -63,11 +64,9 @@ def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=None):
     records = {r.name: r for r in study.records}
     progress = engine.Progress(len(todo), stream or sys.stderr)
     try:
-        if not todo:
-            pass
-        elif workers == 0:
+        if todo and workers == 0:
             engine.run_serially(todo, records, results, study.story_heights, bag_dir, progress)
-        else:
+        elif todo:
             with engine.dask_client(scheduler, workers) as client:
                 engine.run_on_dask(todo, records, results, study.story_heights, client,
                                    bag_dir, progress)
@@ -75,11 +74,16 @@ def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=None):
         progress.close(f'interrupted: {len(specs) - len(todo) + progress.done} of '
                        f'{len(specs)} runs are saved in {out}; the same command goes on')
         raise
-    rows = list(results.rows(specs, len(study.story_heights)))
+    rows = []           # every run's labels, measures and criteria, for the summary
+
+    def kept(table_rows):
+        for row in table_rows:
+            rows.append({k: v for k, v in row.items() if not k.startswith('param.')})
+            yield row
+    store_mod.write_tables(kept(results.rows(specs, len(study.story_heights))), out)
     failed = [r for r in rows if r['error'] is not None]
     progress.close(f'{len(specs)} runs: {len(todo)} computed ({progress.rate():.1f} runs/s),'
                    f' {len(specs) - len(todo)} already done, {len(failed)} failed')
-    store_mod.write_tables(rows, out)
     names = criterion_names(len(study.story_heights))
     shown = [r for r in rows if r['strategy'] != REFERENCE]
     report.write_summary(shown, names, os.path.join(out, 'summary.md'), study.title)

@@ -23,7 +23,8 @@ Keys (all but ``records`` optional)::
 A study makes records x amplitudes x dampers x variants x seeds x strategies runs, plus the
 uncontrolled run each of them is normalised by (one per distinct plant and record: the
 controllers' parameters, sensor noise and voltage faults cannot change an uncontrolled
-structure, so the variants that change only those share it). Any departure from this raises one ConfigError naming the key and the rule.
+structure, so the variants that change only those share it). Any departure from this raises
+one ConfigError naming the key and the rule.
 """
 
 from dataclasses import dataclass

@@ -14,6 +14,7 @@ import json
 import math
 import os
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
@@ -25,39 +26,45 @@ ROWS_PER_GROUP = 10000
 
 
 class ResultStore:
-    """The finished runs of a study folder: {key: {'error': ..., 'measures': ...}}."""
+    """
+    The finished runs of a study folder.
+
+    While a study runs, only each run's status is held ({key: error or None}, ~100 bytes a
+    run); the measures stay in the parts until :meth:`rows` reads them back, as columns.
+    """
 
     def __init__(self, directory):
         self.directory = os.fspath(directory)
         self.parts = os.path.join(self.directory, 'runs')
         os.makedirs(self.parts, exist_ok=True)
-        self.results = {}
+        self.status = {}
         self._pending = []
         self._next_part = 0
         for path in sorted(glob.glob(os.path.join(self.parts, '*.tmp'))):
             os.remove(path)                 # a part that was being written when we stopped
-        for path in sorted(glob.glob(os.path.join(self.parts, 'part-*.parquet'))):
-            for row in pq.read_table(path).to_pylist():
-                self._keep(row)
+        for path in self._part_paths():
+            table = pq.read_table(path, columns=['key', 'error'])
+            for key, error in zip(*(table.column(c).to_pylist() for c in ('key', 'error'))):
+                self._keep(key, error)
             self._next_part += 1
 
-    def _keep(self, row):
-        key = row['key']
+    def _part_paths(self):
+        return sorted(glob.glob(os.path.join(self.parts, 'part-*.parquet')))
+
+    def _keep(self, key, error):
         # a success is never replaced by a failure of the same run
-        if row['error'] is None or self.results.get(key, {}).get('error', '') is not None:
-            self.results[key] = {'error': row['error'], 'measures': json.loads(row['measures'])
-                                 if row['measures'] is not None else None}
+        if error is None or self.status.get(key, '') is not None:
+            self.status[key] = error
 
     def finished(self, key):
         """Return whether the run ``key`` has a result without error."""
-        return key in self.results and self.results[key]['error'] is None
+        return key in self.status and self.status[key] is None
 
     def add(self, spec, outcome):
         """Keep the outcome of ``spec`` (:func:`runs.execute`'s dict); :meth:`flush` saves it."""
-        row = {**spec.labels(), 'error': outcome['error'],
-               'measures': None if outcome['measures'] is None else
-               json.dumps(outcome['measures'])}
-        self._keep(row)
+        row = {**spec.labels(), 'error': outcome['error']}
+        row.update({f'measure.{k}': v for k, v in (outcome['measures'] or {}).items()})
+        self._keep(spec.key, outcome['error'])
         self._pending.append(row)
 
     def flush(self):
@@ -70,6 +77,23 @@ class ResultStore:
         self._next_part += 1
         self._pending = []
 
+    def _measures(self):
+        """Return (measure names, {key: row}, measures array) of the parts' latest outcomes."""
+        tables = [pq.read_table(path) for path in self._part_paths()]
+        if not tables:
+            return [], {}, np.empty((0, 0))
+        table = pa.concat_tables(tables, promote_options='default')
+        names = [c[len('measure.'):] for c in table.column_names if c.startswith('measure.')]
+        values = np.column_stack([table.column(f'measure.{n}').to_numpy(zero_copy_only=False)
+                                  .astype(float) for n in names]) if names else \
+            np.empty((table.num_rows, 0))
+        index = {}
+        for i, (key, error) in enumerate(zip(table.column('key').to_pylist(),
+                                             table.column('error').to_pylist())):
+            if error is None or key not in index or self.status.get(key) is not None:
+                index[key] = i
+        return names, index, values
+
     def rows(self, specs, floors):
         """
         Yield one table row per spec with a result: labels, parameters, measures, criteria.
@@ -77,22 +101,23 @@ class ResultStore:
         The criteria are the run's measures against those of its uncontrolled reference
         (:func:`criteria.criteria`); they are NaN when the run or its reference failed.
         """
+        self.flush()
         names = criteria.criterion_names(floors)
-        measured = next((r['measures'] for r in self.results.values() if r['measures']), {})
+        measured, index, values = self._measures()
         for spec in specs:
-            result = self.results.get(spec.key)
-            if result is None:
+            if spec.key not in self.status:
                 continue
-            row = {**spec.labels(), 'error': result['error']}
+            error = self.status[spec.key]
+            row = {**spec.labels(), 'error': error}
             row.update({f'param.{k}': v for k, v in sorted(spec.values.items())})
-            measures = result['measures']
-            reference = self.results.get(spec.reference, {}).get('measures')
-            row.update({f'measure.{k}': (measures or {}).get(k, math.nan) for k in measured})
-            if measures is not None and reference is not None:
-                row.update(criteria.criteria(measures, reference))
+            own = dict(zip(measured, values[index[spec.key]].tolist()))
+            row.update({f'measure.{k}': v for k, v in own.items()})
+            if error is None and self.status.get(spec.reference, '') is None:
+                reference = dict(zip(measured, values[index[spec.reference]].tolist()))
+                row.update(criteria.criteria(own, reference))
             else:
                 row.update({name: math.nan for name in names})
-                if result['error'] is None:
+                if error is None:
                     row['error'] = 'its uncontrolled reference run failed'
             yield row
 
