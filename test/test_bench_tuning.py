@@ -74,7 +74,7 @@ def _study_rate(workers, runs):
     memory = {'client_mb': 300.0, 'workers_mb': [280.0] * workers}
     return {'workers': workers, 'runs': runs, 'steady_s': 1.0, 'runs_per_minute': 400.0 * workers,
             'cluster_start_s': 1.0, 'warm_up_s': 1.0, 'spec_ms_per_run': 1.0,
-            'client_cpu_ms_per_run': 3.0,
+            'client_cpu_ms_per_run': 3.0, 'spec_kb_per_run': 5.0,
             'memory': {'1': memory, str(runs): memory}}
 
 

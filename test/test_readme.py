@@ -58,8 +58,10 @@ SHORTER = {
 #: README line -> reason it is not run.
 EXCLUDED = {
     'make test': 'runs the whole suite, this test among them',
-    'mrac robustness': 'test_robustness.py runs the same sweep (shortened) and reads its table '
-                       'back from the bags; here it would add 23 s to the suite',
+    'mrac robustness --bags out/robustness/bags':
+        'test_robustness.py runs the same study (shortened) with --bags and reads its table '
+        'back from the bags, and test_study.py compares its table with this README; here it '
+        'would add 40 s to the suite',
     'mrac robustness --from-bags out/robustness/bags': 'needs the bags of the line before',
     'make bench': 'over 100 s even with --quick (a seventh of the suite); its parts run in '
                   'test_bench.py (mrac bench --series 1 --quick, measured for real) and '

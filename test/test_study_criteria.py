@@ -1,6 +1,7 @@
 """Tests of mr_adaptive_control.study.criteria: hand-computed runs and a real El Centro pair."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -217,3 +218,13 @@ def test_el_centro_criteria_match_the_histories(el_centro_pair):
     assert same['J_peak_force'] == 0.0
     assert all(same[k] == 1.0 for k in C.criterion_names(plant.structure.n)
                if k.startswith(('peak_', 'J_')) and k not in ('J_peak_force', 'J_peak_command'))
+
+
+def test_the_studies_note_gives_every_criterion_with_its_formula():
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'doc',
+                        '2026-12-21-studies.md')
+    with open(path, encoding='utf-8') as handle:
+        text = handle.read()
+    for row in C.CRITERIA:
+        name = f'{row.name}_i' if row.per_floor else row.name
+        assert f'- `{name}` = `{row.formula}`: {row.meaning}.' in text, name

@@ -1,6 +1,7 @@
 # An incremental study to start from (mrac study config/studies/example.yaml): three
 # strategies on El Centro x5 and three synthetic Kanai-Tajimi records, at three amplitudes,
-# nominal and with 3 samples of voltage delay. The keys: mr_adaptive_control/study/spec.py.
+# with the controllers' nominal structure right and 30 % off. The keys:
+# mr_adaptive_control/study/spec.py.
 title: example
 records:
   - {source: el-centro, name: El Centro x5, time_scale: 5.0}
@@ -11,7 +12,7 @@ strategies: [adaptive, lqg, passive-on]
 dampers: [seed]
 variants:
   nominal: {}
-  delay 3 samples: {voltage_delay: 3}
+  k, c, m +30 %: {structure_error: 0.3}  # or noise: 0.01, voltage_delay: 3, any parameter
 seeds: [0]
 parameters: {}               # overrides of every run by parameter name (mrac params)
 story_heights: [1.0, 1.0, 1.0]

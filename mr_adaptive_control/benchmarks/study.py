@@ -10,12 +10,14 @@ process; it bounds what W workers can do, W x 60 / t_loop runs per minute. (This
 drifts by tens of per cent within minutes, so each row has its own floor, and the scaling
 efficiency is given both as measured and against the floors.) Cluster start-up (and each worker's
 first run, which loads the compiled kernels) is timed apart from the steady rate. Memory:
-the client's and the workers' resident set size after a quarter and after all of the runs.
+the client's and the workers' resident set size after a quarter and after all of the runs,
+and what the client holds to describe each run (``spec_kb_per_run``, by tracemalloc).
 """
 
 import os
 import tempfile
 import time
+import tracemalloc
 
 import numpy as np
 
@@ -90,6 +92,11 @@ def study_rate(workers, runs):
     started = time.perf_counter()
     specs = study.runs()
     spec_s = time.perf_counter() - started
+    tracemalloc.start()
+    described = study.runs()            # held while measured
+    spec_bytes = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    del described
     records = {r.name: r for r in study.records}
     with tempfile.TemporaryDirectory() as out:
         store = ResultStore(out)
@@ -108,6 +115,7 @@ def study_rate(workers, runs):
     return {'workers': workers, 'runs': sampler.done, 'steady_s': steady,
             'runs_per_minute': 60.0 * sampler.done / steady, 'cluster_start_s': up,
             'warm_up_s': warm_s, 'spec_ms_per_run': 1e3 * spec_s / len(specs),
+            'spec_kb_per_run': spec_bytes / 1024 / len(specs),
             'client_cpu_ms_per_run': 1e3 * cpu / sampler.done,
             'memory': {str(k): v for k, v in sampler.memory.items()}}
 
