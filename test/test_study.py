@@ -246,6 +246,18 @@ def test_a_failing_run_is_recorded_and_the_study_goes_on(tmp_path, capsys):
         assert 'broken' in handle.read()
 
 
+def test_the_criteria_key_chooses_what_the_summary_shows(tmp_path):
+    data = dict(SMALL, amplitudes=[1.0], records=SMALL['records'][:1], variants={'n': {}},
+                criteria=['J_rms_accel', 'tracking_error'])
+    assert cli.main(['study', _write(tmp_path / 'few.yaml', data), '--out',
+                     str(tmp_path / 'out'), '--workers', '0']) == 0
+    with open(tmp_path / 'out' / 'summary.md') as handle:
+        headings = [line for line in handle if line.startswith('## ')]
+    assert headings[:2] == ['## J_rms_accel\n', '## tracking_error\n']
+    assert not any('J_peak_accel' in line for line in headings)
+    assert 'J_peak_accel' in pq.read_schema(tmp_path / 'out' / 'results.parquet').names
+
+
 def _at2(path, npts_line='NPTS=  3, DT=   .0100 SEC', body='0.1 0.2 0.3'):
     path.write_text('PEER NGA\nevent\nACCELERATION TIME SERIES IN UNITS OF G\n'
                     f'{npts_line}\n{body}\n')
@@ -263,6 +275,7 @@ def _at2(path, npts_line='NPTS=  3, DT=   .0100 SEC', body='0.1 0.2 0.3'):
     ({'recrods': []}, r'recrods: unknown key'),
     ({'parameters': {'inverse.delta': -1.0}}, r'parameters: inverse.delta must be'),
     ({'records': ['*.nothing']}, r'records\[0\]: the pattern \*.nothing matches no file'),
+    ({'criteria': ['J_peak']}, r'criteria\[0\]: must be one of .*J_peak_accel'),
 ])
 def test_a_bad_study_file_is_one_line_naming_the_key(tmp_path, capsys, change, message):
     _at2(tmp_path / 'bad.AT2', npts_line='3 points')
@@ -317,3 +330,28 @@ def test_the_bench_row_measures_the_study_engine():
     assert row['runs'] == 4 and row['runs_per_minute'] > 0.0
     assert sorted(row['memory'], key=int) == ['1', '4']
     assert all(len(sample['workers_mb']) == 2 for sample in row['memory'].values())
+
+
+def test_a_tradeoff_study_places_every_strategy_and_variant(tmp_path):
+    """Variants can name their strategies; the trade-off table and figure show each group."""
+    data = {'records': [{'source': 'el-centro', 'time_scale': 5.0}], 'duration': 4.0,
+            'strategies': ['adaptive', 'passive-on', 'lqg'],
+            'variants': {'baselines': {'strategies': ['passive-on', 'lqg']},
+                         'soft': {'strategies': ['adaptive']},
+                         'stiff': {'strategies': ['adaptive'], 'reference.zeta': 3.0}},
+            'tradeoff': ['J_rms_drift', 'J_rms_accel']}
+    outcome = command.run(parse_study(data, str(tmp_path), 'tradeoff'), str(tmp_path / 'out'),
+                          workers=0)
+    groups = {(r['strategy'], r['variant']) for r in outcome['rows'] if r['strategy'] != 'none'}
+    assert groups == {('passive-on', 'baselines'), ('lqg', 'baselines'), ('adaptive', 'soft'),
+                      ('adaptive', 'stiff')}
+    with open(tmp_path / 'out' / 'summary.md') as handle:
+        text = handle.read()
+    table = text[text.index('## Trade-off: J_rms_drift against J_rms_accel'):]
+    assert all(f'| {s} | seed | {v} |' in table for s, v in groups)
+    assert os.path.getsize(tmp_path / 'out' / 'figures' / 'tradeoff.png') > 10000
+    with pytest.raises(ConfigError, match=r"variants.x.strategies: 'clipped-optimal' is not"):
+        parse_study(dict(data, variants={'x': {'strategies': ['clipped-optimal']}}),
+                    str(tmp_path), 'bad')
+    with pytest.raises(ConfigError, match='tradeoff: must be two criteria'):
+        parse_study(dict(data, tradeoff=['J_rms_drift']), str(tmp_path), 'bad')

@@ -13,7 +13,6 @@ import sys
 
 from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.study import engine, report, store as store_mod
-from mr_adaptive_control.study.criteria import criterion_names
 from mr_adaptive_control.study.spec import load_study, REFERENCE
 
 
@@ -84,8 +83,11 @@ def run(study, out, scheduler=None, workers=None, bag_dir=None, stream=None):
     failed = [r for r in rows if r['error'] is not None]
     progress.close(f'{len(specs)} runs: {len(todo)} computed ({progress.rate():.1f} runs/s),'
                    f' {len(specs) - len(todo)} already done, {len(failed)} failed')
-    names = criterion_names(len(study.story_heights))
     shown = [r for r in rows if r['strategy'] != REFERENCE]
-    report.write_summary(shown, names, os.path.join(out, 'summary.md'), study.title)
-    report.write_figures(shown, names, os.path.join(out, 'figures'))
+    report.write_summary(shown, study.criteria, os.path.join(out, 'summary.md'), study.title,
+                         study.tradeoff)
+    report.write_figures(shown, study.criteria, os.path.join(out, 'figures'))
+    if study.tradeoff:
+        report.write_tradeoff(shown, *study.tradeoff,
+                              os.path.join(out, 'figures', 'tradeoff.png'))
     return {'runs': len(specs), 'computed': len(todo), 'failed': failed, 'rows': rows}

@@ -41,7 +41,7 @@ class Record:
 
     @property
     def digest(self):
-        """A hash of the samples (time and acceleration), for the run keys."""
+        """Return a hash of the samples (time and acceleration), for the run keys."""
         data = np.ascontiguousarray(np.column_stack([self.motion.time,
                                                      self.motion.acceleration]))
         return hashlib.sha256(data.tobytes()).hexdigest()[:16]

@@ -128,11 +128,13 @@ def _table_order(names):
     return [n for n in names if n.startswith('J_')] + [n for n in names if not n.startswith('J_')]
 
 
-def write_summary(rows, names, path, title):
+def write_summary(rows, names, path, title, tradeoff=None):
     """
     Write the Markdown summary of a study to ``path``.
 
-    A header with ``title`` and the counts of runs, groups, records and failed runs; one
+    A header with ``title`` and the counts of runs, groups, records and failed runs; with
+    ``tradeoff`` (two criterion names x, y) a table of both medians per group, sorted by x;
+    one
     table per criterion of ``names`` (the J_* criteria first) with one line per group
     (strategy, damper, variant, and amplitude when the study has several) and the columns n
     (values used), median, p90 and worst; the failed runs with their errors; and a legend of
@@ -155,6 +157,16 @@ def write_summary(rows, names, path, title):
              'the uncontrolled structure does. Failed runs and undefined (NaN) values are left '
              'out; n counts the values used.']
     key_columns = list(GROUP_KEYS if several else GROUP_KEYS[:-1])
+    if tradeoff is not None:
+        x, y = tradeoff
+        lines += ['', f'## Trade-off: {x} against {y}', '',
+                  f'Medians over the records; the groups sorted by {x}.', '',
+                  '| ' + ' | '.join(key_columns + [f'{x} median', f'{y} median']) + ' |',
+                  '|' + '---|' * len(key_columns) + '---:|' * 2]
+        for summary in sorted(summary_rows(rows, [x, y]), key=lambda g: g[f'{x}_median']):
+            keys = [f'{summary[k]:g}' if k == 'amplitude' else summary[k] for k in key_columns]
+            lines.append('| ' + ' | '.join(keys + [_cell(summary[f'{x}_median']),
+                                                   _cell(summary[f'{y}_median'])]) + ' |')
     for name in _table_order(names):
         row = _criterion(name)
         lines += ['', f'## {name}', '']
@@ -306,3 +318,36 @@ def write_figures(rows, names, directory):
         _figure(Figure, rows, shown, _amplitude_panel, paths[1],
                 'criteria versus amplitude: median over the records, 10-90 % band')
     return paths
+
+
+def write_tradeoff(rows, x, y, path):
+    """
+    Write the trade-off figure: criterion ``y`` against ``x``, one point per group.
+
+    Each point is the medians over the records of a (strategy, damper, variant, amplitude)
+    group; the points of a strategy share a colour and marker and carry their variant's name,
+    so a sweep of one strategy's parameters reads as a curve among the other strategies.
+    """
+    from matplotlib.figure import Figure      # here: slow to import (see write_figures)
+    summaries = [g for g in summary_rows(rows, [x, y])
+                 if math.isfinite(g[f'{x}_median']) and math.isfinite(g[f'{y}_median'])]
+    figure = Figure(figsize=(8.0, 6.0), layout='constrained')
+    ax = figure.add_subplot()
+    strategies = list(dict.fromkeys(g['strategy'] for g in summaries))
+    markers = 'osD^vP*X'
+    for i, strategy in enumerate(strategies):
+        points = [g for g in summaries if g['strategy'] == strategy]
+        ax.plot([g[f'{x}_median'] for g in points], [g[f'{y}_median'] for g in points],
+                linestyle='', marker=markers[i % len(markers)], color=f'C{i % 10}',
+                label=strategy)
+        if len(points) > 1:
+            for g in points:
+                ax.annotate(g['variant'], (g[f'{x}_median'], g[f'{y}_median']), fontsize=6,
+                            xytext=(3, 3), textcoords='offset points')
+    ax.set_xlabel(f'{x} (median over the records)')
+    ax.set_ylabel(f'{y} (median over the records)')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize='small')
+    ax.set_title(f'{y} against {x} (lower is better on both; 1 = uncontrolled)')
+    figure.savefig(path, dpi=100)
+    return path

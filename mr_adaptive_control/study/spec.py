@@ -18,6 +18,9 @@ Keys (all but ``records`` optional)::
     seeds: [0]                        # seeds of the sensor noise and the voltage faults
     parameters: {inverse.delta: 0.5}  # overrides of every run, by parameter name
     story_heights: [1.0, 1.0, 1.0]    # m, for the drift ratios
+    criteria: [J_peak_accel, ...]     # what summary.md and the figures show (default: all;
+                                      # the tables always have every criterion)
+    tradeoff: [J_rms_drift, J_rms_accel]  # a figure and a table of one against the other
     out: out/study                    # default output folder
 
 A study makes records x amplitudes x dampers x variants x seeds x strategies runs, plus the
@@ -37,13 +40,16 @@ import yaml
 
 from mr_adaptive_control import __version__, builders, params, scenario, strategies
 from mr_adaptive_control.core.validation import ConfigError
+from mr_adaptive_control.study.criteria import criterion_names
 from mr_adaptive_control.study.records import load_records
 
 STUDY_KEYS = ('title', 'records', 'time_scale', 'delay', 'control_start', 'duration',
               'amplitudes', 'strategies', 'dampers', 'variants', 'seeds', 'parameters',
-              'story_heights', 'out')
-#: Keys a variant may change besides parameters (as ``mrac simulate``'s options).
-VARIANT_KEYS = ('damper', 'structure_error', 'noise', 'voltage_delay', 'voltage_drop')
+              'story_heights', 'criteria', 'tradeoff', 'out')
+#: Keys a variant may change besides parameters (as ``mrac simulate``'s options), and the
+#: strategies it is run with (default: all of the study's).
+VARIANT_KEYS = ('damper', 'structure_error', 'noise', 'voltage_delay', 'voltage_drop',
+                'strategies')
 #: The strategy every run is normalised by.
 REFERENCE = 'none'
 #: The parameters an uncontrolled run depends on: the plant's, without its sensor noise and
@@ -102,6 +108,8 @@ class Study:
     control_start: float
     duration: float
     story_heights: list
+    criteria: list
+    tradeoff: list
     out: str
 
     def runs(self):
@@ -138,9 +146,10 @@ class Study:
         overrides.update(self.parameters)
         overrides.update({k: v for k, v in changes.items() if k not in VARIANT_KEYS})
         where = f'variants.{variant}' if changes else 'parameters'
+        chosen = changes.get('strategies', self.strategies)
         try:
             values = {s: strategies.scenario_values(s, **overrides)
-                      for s in [REFERENCE] + self.strategies}
+                      for s in [REFERENCE] + chosen}
         except ConfigError as exc:
             raise ConfigError(f'{where}: {exc}') from None
         dt = 1.0 / values[REFERENCE]['rate_hz']
@@ -158,7 +167,7 @@ class Study:
                   'duration': duration, 'dt': dt, 'reference': reference}
         group = [RunSpec(index=index, key=reference, strategy=REFERENCE, values=quiet,
                          noise=0.0, **labels)]
-        for strategy in self.strategies:
+        for strategy in chosen:
             key = run_key(strategy, values[strategy], noise, record.digest, duration, dt)
             group.append(RunSpec(index=index, key=key, strategy=strategy,
                                  values=values[strategy], noise=noise, **labels))
@@ -246,7 +255,19 @@ def parse_study(data, base_dir, default_title):
                          'duration' not in data),
         story_heights=_numbers(data, 'story_heights', [1.0, 1.0, 1.0], 'a height > 0 (m)',
                                lambda v: v > 0.0, unique=False),
+        criteria=[], tradeoff=None,
         out=str(data.get('out', os.path.join('out', default_title))))
+    floors = len(study.story_heights)
+    study.criteria = _names(data, 'criteria', criterion_names(floors), criterion_names(floors))
+    if 'tradeoff' in data:
+        study.tradeoff = _names(data, 'tradeoff', None, criterion_names(floors))
+        if len(study.tradeoff) != 2:
+            raise ConfigError(f'tradeoff: must be two criteria (x, y), got {study.tradeoff!r}')
+    for name, changes in study.variants.items():
+        unknown = [s for s in changes.get('strategies', ()) if s not in study.strategies]
+        if unknown:
+            raise ConfigError(f'variants.{name}.strategies: {unknown[0]!r} is not one of the '
+                              f"study's strategies ({', '.join(study.strategies)})")
     return study
 
 
@@ -329,7 +350,9 @@ def _check_option(where, key, value):
              'voltage_delay': (lambda v: isinstance(v, int) and not isinstance(v, bool)
                                and v >= 0, 'an integer >= 0'),
              'voltage_drop': (lambda v: _is_number(v) and 0.0 <= v <= 1.0,
-                              'a number in [0, 1]')}
+                              'a number in [0, 1]'),
+             'strategies': (lambda v: isinstance(v, list) and bool(v),
+                            "a non-empty list of the study's strategies")}
     ok, rule = rules[key]
     if not ok(value):
         raise ConfigError(f'{where}: must be {rule}, got {value!r}')
