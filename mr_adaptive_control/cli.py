@@ -381,7 +381,8 @@ def build_parser():
     robust.set_defaults(func=cmd_robustness)
     bench = sub.add_parser('bench', help='benchmarks (prints a table, writes JSON)')
     bench.add_argument('--output', default='bench-results.json')
-    bench.add_argument('--quick', action='store_true', help='shorter runs (for a smoke test)')
+    bench.add_argument('--quick', action='store_true', help='shorter runs (for a smoke test; '
+                       'with --series only the floor and the default graph)')
     bench.add_argument('--series', type=int, metavar='N',
                        help='only the 1 kHz four-process rows (floor, graph, best-effort '
                             'graph), N times each, with the host steal of every row')

@@ -77,13 +77,13 @@ def test_series_command_runs_the_four_process_row_and_writes_every_run(
     assert proc.returncode == 0, proc.stdout + proc.stderr
     results = json.loads(out.read_text())
     (run,) = results['runs']
-    from mr_adaptive_control.benchmarks.real_time import VARIANTS
-    assert set(run) == {'floor', 'graph', 'graph, no halt polling'} | {
-        f'graph, {name}' for name in VARIANTS} == set(results['met'])
+    # --quick: the floor and the default graph only (the variants' rows run the same code
+    # with other parameters: test_best_effort.py runs the best-effort bundle as processes)
+    assert set(run) == {'floor', 'graph'} == set(results['met'])
     for row in run.values():
         assert row['samples'] > 1000            # (none missing: test_multiprocess.py's job)
         assert 0 <= row['host_steal_share'] <= 1 and isinstance(row['goal_met'], bool)
-    assert 'met: floor' in proc.stdout and 'graph, sensor_bundle + best_effort' in proc.stdout
+    assert 'met: floor' in proc.stdout
     bad = subprocess.run([sys.executable, '-m', 'mr_adaptive_control', 'bench', '--series',
                           '0'], env=ros_env, capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stdout.strip().splitlines() == [

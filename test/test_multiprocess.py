@@ -12,9 +12,11 @@ records the stamps and arrival times of ``/structure/state`` and ``/damper/volta
   probe (the regular voltage of a sample is its last one: a watchdog's fail-safe voltage is
   only ever sent for a sample the inverse controller has not processed yet).
 
-Printed: p50/p99/max latency, the late share and every node's counters. Asserted: the plant
-ran all its samples, the probe saw every one, and every sample got its voltage (the issue's
-test: late ones are counted, none may be missing). The nodes run as a lab would run them
+Printed: p50/p99/max latency, the late share, what the probe saw and every node's counters.
+Asserted: the plant ran all its samples and every sample got its voltage, as the plant counts
+them (late ones are counted, none may be missing). The probe is not asserted on: a fifth
+Python process at 1 kHz on two cores, it lost samples (7740-9207 of 10001 in 3 of 6 fresh-clone
+runs on 2026-12-21) that the graph did not. The nodes run as a lab would run them
 next to a shaking table: SCHED_FIFO priority 50 (``MRAC_RT_PRIORITY``), which needs root (as
 here and in CI); without it the test is skipped, since a 2-core machine then cannot hold
 1 kHz across five Python processes (measured: 3 % of the voltages missing, p99 43 ms).
@@ -68,10 +70,6 @@ def _controller_counters(probe):
     return out
 
 
-# One rerun: in 2 of 4 full fresh-clone runs on 2026-12-21 the test's own probe (a fifth
-# Python process at 1 kHz on two cores) lost plant samples (7740 and 7861 of 10001) while the
-# graph itself finished every sample; a rerun alone passed each time.
-@pytest.mark.flaky(reruns=1)
 @pytest.mark.parametrize('bundle', [False, True], ids=['five_sensor_topics', 'sensor_bundle'])
 def test_four_processes_at_1khz_every_voltage_arrives(bundle, prefix, ros_env, tmp_path):
     """Also with ``sensor_bundle`` (the probe then proves the five topics still flow)."""
@@ -109,7 +107,9 @@ def _four_processes(prefix, ros_env, tmp_path, bundle):
         finished = probe.spin_until(
             lambda: (_plant_status(probe)[0] or '').startswith('finished'),
             timeout=DURATION + 90.0)
-        probe.spin(0.5)          # the last voltages
+        # the last voltages: until the plant has counted one for every sample (or 5 s)
+        probe.spin_until(lambda: int(_plant_status(probe)[1].get('with_voltage', -1)) == steps,
+                         timeout=5.0)
         message, counters = _plant_status(probe)
         controllers = _controller_counters(probe)
         for name, proc in procs.procs.items():
@@ -148,5 +148,8 @@ def _four_processes(prefix, ros_env, tmp_path, bundle):
           f'{counters.get("on_time")}; probe saw {len(first_state)} samples; controllers: '
           + '; '.join(f'{name} {values}' for name, values in controllers.items()))
     assert int(counters['k']) == steps
-    assert len(first_state) == steps + 1, 'the probe lost plant samples'
-    assert not missing, f'{len(missing)} of {steps} samples without a voltage: {missing[:20]}'
+    # every sample got its voltage, as the plant itself counts them (the probe's own view,
+    # printed above, is a fifth Python process at 1 kHz on two cores: it can lose samples
+    # the graph did not)
+    with_voltage = int(counters['with_voltage'])
+    assert with_voltage == steps, f'{steps - with_voltage} of {steps} samples without a voltage'

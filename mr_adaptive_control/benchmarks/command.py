@@ -64,7 +64,7 @@ def _series(args):
         return 2
     try:
         results = graph.series(args.series, 2.0 if args.quick else 10.0,
-                               tune_host=args.tune_host)
+                               tune_host=args.tune_host, variants=not args.quick)
     except RuntimeError as exc:
         print(f'mrac bench: {exc}')
         return 2

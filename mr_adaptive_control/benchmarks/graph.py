@@ -198,9 +198,11 @@ def rotated(items, i):
     return items[i:] + items[:i]
 
 
-def series(runs, seconds=10.0, out=print, tune_host=False):
+def series(runs, seconds=10.0, out=print, tune_host=False, variants=True):
     """
     Repeat the 1 kHz four-process row ``runs`` times, each after its plain-rclpy floor.
+
+    ``variants`` False measures only the floor and the default graph (a smoke run).
 
     Each run measures the floor, the graph, the graph in each of :data:`~.real_time.VARIANTS`
     and the graph without guest halt polling, back to back (each run starting one row later
@@ -230,8 +232,10 @@ def series(runs, seconds=10.0, out=print, tune_host=False):
     to_measure = {'floor': lambda: floors.pipeline_floor(seconds, RATE_HZ, processes=True,
                                                          priority=priority),
                   'graph': graph()}
-    to_measure.update((f'graph, {name}', graph(*variant)) for name, variant in VARIANTS.items())
-    to_measure['graph, no halt polling'] = graph(poll=0)
+    if variants:
+        to_measure.update((f'graph, {name}', graph(*variant))
+                          for name, variant in VARIANTS.items())
+        to_measure['graph, no halt polling'] = graph(poll=0)
     kinds = list(to_measure)
     try:
         with tuning.idle_polling(host.halt_poll_ns()) as polled:

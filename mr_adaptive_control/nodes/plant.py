@@ -398,8 +398,10 @@ class PlantNode(ManagedNode):
 
     def counters(self):
         """Counters of the voltage stream (reported on /diagnostics while configured)."""
+        applied = min(self.plant.k, self.arrive_wall.size)
         return {'k': self.plant.k, 'on_time': self.on_time, 'late': self.late,
                 'held': self.held, 'timeouts': self.timeouts,
+                'with_voltage': int(np.count_nonzero(np.isfinite(self.arrive_wall[:applied]))),
                 'fail_safe_samples': self.fail_safe_samples, 'off_grid_or_future': self.future,
                 'rejected_voltages': self.plant.rejected_voltages,
                 'skipped_periods': self.skipped_periods, 'overruns': self.overruns,
