@@ -31,7 +31,7 @@ def _write_user_record(path):
 def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp('robustness')
     record = _write_user_record(out / USER_RECORD)
-    code = cli.main(['robustness', '--duration', DURATION, '--out', str(out), '--workers', '0',
+    code = cli.main(['robustness', '--duration', DURATION, '--out', str(out), '--workers', '2',
                      '--strategies', 'adaptive', 'passive-on', '--record', str(record),
                      '--bags', str(out / 'bags')])
     assert code == 0
