@@ -355,3 +355,22 @@ def test_a_tradeoff_study_places_every_strategy_and_variant(tmp_path):
                     str(tmp_path), 'bad')
     with pytest.raises(ConfigError, match='tradeoff: must be two criteria'):
         parse_study(dict(data, tradeoff=['J_rms_drift']), str(tmp_path), 'bad')
+
+
+@pytest.mark.slow
+def test_the_tradeoff_study_says_what_the_readme_says(tmp_path):
+    """
+    On El Centro x5 with the paper's damper: no kappa or zeta of the study brings the adaptive
+    loop to passive-on's floor-1 RMS acceleration, yet each with kappa >= 1e4 beats it on the
+    worst floor's RMS acceleration (J_rms_accel) and on RMS drift (J_rms_drift).
+    """
+    study = load_study('tradeoff')
+    study = dataclasses.replace(study, records=study.records[:1], dampers=['seed'])
+    rows = command.run(study, str(tmp_path), workers=2)['rows']
+    passive = next(r for r in rows if r['strategy'] == 'passive-on')
+    adaptive = [r for r in rows if r['strategy'] == 'adaptive']
+    assert len(adaptive) == 9
+    assert all(r['rms_accel_ratio_1'] > passive['rms_accel_ratio_1'] for r in adaptive)
+    stiff = [r for r in adaptive if not r['variant'].startswith('kappa 3e3')]
+    assert all(r['J_rms_accel'] < passive['J_rms_accel'] for r in stiff)
+    assert all(r['J_rms_drift'] < passive['J_rms_drift'] for r in stiff)

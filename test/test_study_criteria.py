@@ -133,6 +133,7 @@ def test_criteria_by_hand():
     assert list(j) == C.criterion_names(2)
     expected = {'peak_drift_ratio_1': 0.4, 'peak_drift_ratio_2': 0.75,
                 'peak_accel_ratio_1': 0.5, 'peak_accel_ratio_2': 1.2,
+                'rms_accel_ratio_1': 0.5, 'rms_accel_ratio_2': 1.5,     # 1.0 / 2.0, 1.5 / 1.0
                 'J_peak_drift': 0.6,       # 0.006 / 0.010: not the largest floor ratio 0.75
                 'J_peak_accel': 1.2, 'J_base_shear': 0.5,
                 'J_rms_drift': 0.75, 'J_rms_accel': 0.75,   # 0.003 / 0.004, 1.5 / 2.0
@@ -169,9 +170,9 @@ def test_criterion_names_and_table():
     """Names expand per floor in CRITERIA's order; every row is documented."""
     assert C.criterion_names(2) == [
         'peak_drift_ratio_1', 'peak_drift_ratio_2', 'peak_accel_ratio_1', 'peak_accel_ratio_2',
-        'J_peak_drift', 'J_peak_accel', 'J_base_shear', 'J_rms_drift', 'J_rms_accel',
+        'rms_accel_ratio_1', 'rms_accel_ratio_2', 'J_peak_drift', 'J_peak_accel', 'J_base_shear', 'J_rms_drift', 'J_rms_accel',
         'J_peak_force', 'J_peak_command', 'tracking_error', 'time_at_vmax']
-    assert len(C.criterion_names(3)) == len(C.criterion_names(2)) + 2
+    assert len(C.criterion_names(3)) == len(C.criterion_names(2)) + 3
     assert len({row.name for row in C.CRITERIA}) == len(C.CRITERIA)
     assert all(row.formula and row.meaning for row in C.CRITERIA)
     with pytest.raises(ConfigError, match='floors'):

@@ -12,14 +12,14 @@ strategies: [adaptive, passive-off, passive-on, clipped-optimal, lqg]
 dampers: [seed, spencer]
 variants:
   baselines: {strategies: [passive-off, passive-on, clipped-optimal, lqg]}
-  kappa 3e3, zeta 0.7: {strategies: [adaptive], reference.kappa: 3.0e3}
+  kappa 3e3, zeta 0.7: {strategies: [adaptive], reference.kappa: 3000.0}
   kappa 1e4, zeta 0.7: {strategies: [adaptive]}                    # the package's defaults
-  kappa 3e4, zeta 0.7: {strategies: [adaptive], reference.kappa: 3.0e4}
-  kappa 3e3, zeta 1.5: {strategies: [adaptive], reference.kappa: 3.0e3, reference.zeta: 1.5}
+  kappa 3e4, zeta 0.7: {strategies: [adaptive], reference.kappa: 30000.0}
+  kappa 3e3, zeta 1.5: {strategies: [adaptive], reference.kappa: 3000.0, reference.zeta: 1.5}
   kappa 1e4, zeta 1.5: {strategies: [adaptive], reference.zeta: 1.5}
-  kappa 3e4, zeta 1.5: {strategies: [adaptive], reference.kappa: 3.0e4, reference.zeta: 1.5}
-  kappa 3e3, zeta 3: {strategies: [adaptive], reference.kappa: 3.0e3, reference.zeta: 3.0}
+  kappa 3e4, zeta 1.5: {strategies: [adaptive], reference.kappa: 30000.0, reference.zeta: 1.5}
+  kappa 3e3, zeta 3: {strategies: [adaptive], reference.kappa: 3000.0, reference.zeta: 3.0}
   kappa 1e4, zeta 3: {strategies: [adaptive], reference.zeta: 3.0}
-  kappa 3e4, zeta 3: {strategies: [adaptive], reference.kappa: 3.0e4, reference.zeta: 3.0}
+  kappa 3e4, zeta 3: {strategies: [adaptive], reference.kappa: 30000.0, reference.zeta: 3.0}
 tradeoff: [J_rms_drift, J_rms_accel]
 out: out/tradeoff

@@ -46,6 +46,9 @@ CRITERIA = (
     Criterion('peak_accel_ratio', 'max|a_i| / unc.',
               'peak absolute acceleration of floor i, relative to the uncontrolled structure',
               per_floor=True),
+    Criterion('rms_accel_ratio', 'RMS(a_i) / unc.',
+              'RMS absolute acceleration of floor i, relative to the uncontrolled structure',
+              per_floor=True),
     Criterion('J_peak_drift', 'max_i max|d_i|/h_i / unc.',
               'peak interstory drift ratio over all stories (benchmark J1)'),
     Criterion('J_peak_accel', 'max_i max|a_i| / unc.',
@@ -162,6 +165,8 @@ def criteria(measures, reference):
         drift, accel = f'peak_drift_ratio_{i}', f'peak_accel_{i}'
         values[drift] = _ratio(measures[drift], reference[drift])
         values[f'peak_accel_ratio_{i}'] = _ratio(measures[accel], reference[accel])
+        rms = f'rms_accel_{i}'
+        values[f'rms_accel_ratio_{i}'] = _ratio(measures[rms], reference[rms])
     values['J_peak_drift'] = worst_floor_ratio('peak_drift_ratio')
     values['J_peak_accel'] = worst_floor_ratio('peak_accel')
     values['J_base_shear'] = _ratio(measures['peak_base_shear'], reference['peak_base_shear'])

@@ -325,29 +325,32 @@ def write_tradeoff(rows, x, y, path):
     Write the trade-off figure: criterion ``y`` against ``x``, one point per group.
 
     Each point is the medians over the records of a (strategy, damper, variant, amplitude)
-    group; the points of a strategy share a colour and marker and carry their variant's name,
-    so a sweep of one strategy's parameters reads as a curve among the other strategies.
+    group, one panel per damper model; the points of a strategy share a colour and marker,
+    and a strategy with several points carries its variants' names, so a sweep of one
+    strategy's parameters reads as a curve among the other strategies.
     """
     from matplotlib.figure import Figure      # here: slow to import (see write_figures)
     summaries = [g for g in summary_rows(rows, [x, y])
                  if math.isfinite(g[f'{x}_median']) and math.isfinite(g[f'{y}_median'])]
-    figure = Figure(figsize=(8.0, 6.0), layout='constrained')
-    ax = figure.add_subplot()
+    dampers = list(dict.fromkeys(g['damper'] for g in summaries)) or ['']
     strategies = list(dict.fromkeys(g['strategy'] for g in summaries))
+    figure = Figure(figsize=(6.5 * len(dampers), 5.5), layout='constrained')
+    axes = figure.subplots(1, len(dampers), squeeze=False)[0]
     markers = 'osD^vP*X'
-    for i, strategy in enumerate(strategies):
-        points = [g for g in summaries if g['strategy'] == strategy]
-        ax.plot([g[f'{x}_median'] for g in points], [g[f'{y}_median'] for g in points],
-                linestyle='', marker=markers[i % len(markers)], color=f'C{i % 10}',
-                label=strategy)
-        if len(points) > 1:
-            for g in points:
+    for ax, damper in zip(axes, dampers):
+        for i, strategy in enumerate(strategies):
+            points = [g for g in summaries if g['strategy'] == strategy and g['damper'] == damper]
+            ax.plot([g[f'{x}_median'] for g in points], [g[f'{y}_median'] for g in points],
+                    linestyle='', marker=markers[i % len(markers)], color=f'C{i % 10}',
+                    label=strategy)
+            for g in points if len(points) > 1 else ():
                 ax.annotate(g['variant'], (g[f'{x}_median'], g[f'{y}_median']), fontsize=6,
                             xytext=(3, 3), textcoords='offset points')
-    ax.set_xlabel(f'{x} (median over the records)')
-    ax.set_ylabel(f'{y} (median over the records)')
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize='small')
-    ax.set_title(f'{y} against {x} (lower is better on both; 1 = uncontrolled)')
+        ax.set_xlabel(f'{x} (median over the records)')
+        ax.set_ylabel(f'{y} (median over the records)')
+        ax.set_title(f'damper: {damper}')
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize='small')
+    figure.suptitle(f'{y} against {x} (lower is better on both; 1 = uncontrolled)')
     figure.savefig(path, dpi=100)
     return path
