@@ -58,6 +58,9 @@ SHORTER = {
 #: README line -> reason it is not run.
 EXCLUDED = {
     'make test': 'runs the whole suite, this test among them',
+    'mrac demo --offline': 'test_readme_results_table_is_what_its_command_prints runs it and '
+                           'compares its table with the README cell by cell',
+    'mrac demo --offline --damper spencer': 'as mrac demo --offline',
     'mrac robustness --bags out/robustness/bags':
         'test_robustness.py runs the same study (shortened) with --bags and reads its table '
         'back from the bags, and test_study.py compares its table with this README; here it '

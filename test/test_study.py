@@ -145,11 +145,12 @@ def _saved_runs(out):
                for name in os.listdir(parts) if name.endswith('.parquet'))
 
 
-#: A study long enough to lose a worker in the middle: 60 runs of 6 s.
+#: A study long enough to lose a worker in the middle: 60 runs of 20 s (~0.1 s each, so the
+#: first results are saved, 2 s in, when about half the runs are still to come).
 LONG = {'title': 'long', 'records': [{'source': 'el-centro', 'time_scale': 5.0}],
-        'duration': 6.0, 'amplitudes': [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
+        'duration': 20.0, 'amplitudes': [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
         'strategies': ['adaptive', 'lqg', 'passive-on'],
-        'variants': {'nominal': {}, 'delay 1 sample': {'voltage_delay': 1}}}
+        'variants': {'nominal': {}, 'stiffer reference': {'reference.zeta': 1.5}}}
 
 
 @pytest.mark.slow
@@ -187,7 +188,7 @@ def test_a_real_scheduler_finishes_the_study_when_a_worker_is_killed(tmp_path):
         logs.close()
     rows = _table(out)
     total = len(load_study(file).runs())
-    assert saved_when_killed < total, 'the worker was killed after the study had ended'
+    assert saved_when_killed < total / 2, 'the worker was killed too late to lose any work'
     assert len(rows) == total and all(r['error'] is None for r in rows)
     assert re.search(rf'{total} runs: {total} computed', output)
 
