@@ -361,9 +361,11 @@ def test_a_tradeoff_study_places_every_strategy_and_variant(tmp_path):
 @pytest.mark.slow
 def test_the_tradeoff_study_says_what_the_readme_says(tmp_path):
     """
-    On El Centro x5 with the paper's damper: no kappa or zeta of the study brings the adaptive
-    loop to passive-on's floor-1 RMS acceleration, yet each with kappa >= 1e4 beats it on the
-    worst floor's RMS acceleration (J_rms_accel) and on RMS drift (J_rms_drift).
+    The trade-off study on El Centro x5 with the paper's damper, as the README reads it.
+
+    No kappa or zeta of the study brings the adaptive loop to passive-on's floor-1 RMS
+    acceleration, yet each with kappa >= 1e4 beats it on the worst floor's RMS acceleration
+    (J_rms_accel) and on RMS drift (J_rms_drift).
     """
     study = load_study('tradeoff')
     study = dataclasses.replace(study, records=study.records[:1], dampers=['seed'])

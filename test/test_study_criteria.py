@@ -170,8 +170,9 @@ def test_criterion_names_and_table():
     """Names expand per floor in CRITERIA's order; every row is documented."""
     assert C.criterion_names(2) == [
         'peak_drift_ratio_1', 'peak_drift_ratio_2', 'peak_accel_ratio_1', 'peak_accel_ratio_2',
-        'rms_accel_ratio_1', 'rms_accel_ratio_2', 'J_peak_drift', 'J_peak_accel', 'J_base_shear', 'J_rms_drift', 'J_rms_accel',
-        'J_peak_force', 'J_peak_command', 'tracking_error', 'time_at_vmax']
+        'rms_accel_ratio_1', 'rms_accel_ratio_2', 'J_peak_drift', 'J_peak_accel', 'J_base_shear',
+        'J_rms_drift', 'J_rms_accel', 'J_peak_force', 'J_peak_command', 'tracking_error',
+        'time_at_vmax']
     assert len(C.criterion_names(3)) == len(C.criterion_names(2)) + 3
     assert len({row.name for row in C.CRITERIA}) == len(C.CRITERIA)
     assert all(row.formula and row.meaning for row in C.CRITERIA)
