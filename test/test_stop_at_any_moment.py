@@ -124,3 +124,25 @@ def test_signal_once_up_ends_the_executable_at_once(exe, sig, install_prefix, ro
             if proc.poll() is None:
                 os.kill(proc.pid, signal.SIGKILL)
                 proc.wait(timeout=10.0)
+
+
+def test_a_stop_that_a_c_callback_swallows_is_raised_again_after_it():
+    """A stop raised inside a ctypes callback (numba loads its cache in one) is not lost."""
+    import ctypes
+    from mr_adaptive_control.nodes import process
+    unraisable = []
+    previous = process.install()
+    default_hook = process.sys.__unraisablehook__
+    process.sys.__unraisablehook__ = unraisable.append      # what would be printed
+    try:
+        callback = ctypes.CFUNCTYPE(None)(
+            lambda: (os.kill(os.getpid(), signal.SIGTERM), time.sleep(0.05)))
+        with pytest.raises(process.StopRequested, match='SIGTERM'):
+            callback()                  # the handler raises inside: swallowed by ctypes
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                time.sleep(0.001)       # the stop comes again here, outside the callback
+        assert unraisable == [] and process.requested()
+    finally:
+        process.sys.__unraisablehook__ = default_hook
+        process.restore(previous)

@@ -15,8 +15,11 @@ it at its next turn, never inside a callback, and shutdown is never cut short.
 """
 
 import importlib
+import os
 import signal
+import sys
 import threading
+import time
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -41,6 +44,27 @@ def _handler(signum, frame):
         raise StopRequested(signal.Signals(signum).name)
 
 
+def _unraisable(unraisable):
+    """
+    Raise again a stop that a C callback swallowed; report anything else as Python does.
+
+    A signal that lands while numba loads its cache runs the handler inside llvmlite's ctypes
+    callback, where the raised StopRequested cannot propagate: Python reports it as an
+    "exception ignored" traceback and goes on. The signal is then sent once more, a moment
+    later, so the stop is raised at the next chance outside the callback.
+    """
+    if not isinstance(unraisable.exc_value, StopRequested):
+        sys.__unraisablehook__(unraisable)
+        return
+    _State.raising = True
+    signum = signal.Signals[str(unraisable.exc_value)]
+
+    def again():
+        time.sleep(0.001)           # once the callback, and this hook, have returned
+        os.kill(os.getpid(), signum)
+    threading.Thread(target=again, daemon=True).start()
+
+
 def install(repeat=False):
     """
     Handle SIGINT and SIGTERM here from now on; return the handlers replaced, or None.
@@ -58,6 +82,7 @@ def install(repeat=False):
     _State.raising = True
     _State.repeat = repeat
     _State.on_stop = None
+    sys.unraisablehook = _unraisable
     return {sig: signal.signal(sig, _handler) for sig in _SIGNALS}
 
 
@@ -67,6 +92,7 @@ def restore(previous):
         return
     _State.raising = False
     _State.on_stop = None
+    sys.unraisablehook = sys.__unraisablehook__
     for sig, handler in previous.items():
         signal.signal(sig, handler)
 
