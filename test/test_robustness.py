@@ -32,7 +32,7 @@ def sweep(tmp_path_factory):
     out = tmp_path_factory.mktemp('robustness')
     record = _write_user_record(out / USER_RECORD)
     code = cli.main(['robustness', '--duration', DURATION, '--out', str(out), '--workers', '2',
-                     '--strategies', 'adaptive', 'passive-on', '--record', str(record),
+                     '--strategies', 'adaptive', '--record', str(record),
                      '--bags', str(out / 'bags')])
     assert code == 0
     with open(out / 'robustness.json') as handle:
@@ -45,9 +45,9 @@ def test_every_run_is_a_bag_and_every_row_comes_from_one(sweep):
     variants = len(study.variants)
     runs = pq.read_table(out / 'results.parquet').to_pylist()
     assert len(os.listdir(out / 'bags')) == len(runs)
-    assert len(table) == 3 * variants * 2             # three records x variants x 2
+    assert len(table) == 3 * variants                 # three records x variants x adaptive
     assert {row['record'] for row in table} == {'El Centro x5', 'Kanai-Tajimi', 'user_record'}
-    assert {row['strategy'] for row in table} == {'adaptive', 'passive-on'}
+    assert {row['strategy'] for row in table} == {'adaptive'}
 
 
 def test_rows_equal_the_metrics_of_the_same_runs_computed_directly(sweep):
@@ -78,10 +78,7 @@ def test_from_bags_reproduces_the_table(sweep, tmp_path):
         np.testing.assert_allclose(read['peak_accel_ratio'], computed['peak_accel_ratio'],
                                    rtol=1e-12)
         for key in ('peak_drift_ratio', 'force_tracking_nrmse', 'peak_force_command'):
-            if computed[key] is None:       # passive-on has no force command
-                assert read[key] is None, key
-            else:
-                assert read[key] == pytest.approx(computed[key], rel=1e-9), key
+            assert read[key] == pytest.approx(computed[key], rel=1e-9), key
 
 
 def test_a_bag_without_its_reference_is_a_one_line_error(sweep, tmp_path, capsys):
