@@ -21,7 +21,6 @@ import os
 import re
 
 import numpy as np
-import scipy.signal
 
 from mr_adaptive_control.core import validation as check
 
@@ -411,6 +410,9 @@ def kanai_tajimi(duration=30.0, dt=0.005, omega_g=15.6, zeta_g=0.6, pga=3.0, see
     a_c = np.array([[0.0, 1.0], [-omega_g ** 2, -2.0 * zeta_g * omega_g]])
     b_c = np.array([[0.0], [-1.0]])
     c_c = np.array([[-omega_g ** 2, -2.0 * zeta_g * omega_g]])
+    # here, not at the top: scipy.signal takes ~0.6 s to import, which every node would pay
+    # at start-up; only the synthetic records need it
+    import scipy.signal
     system = scipy.signal.cont2discrete((a_c, b_c, c_c, np.zeros((1, 1))), dt, method='zoh')
     noise = np.random.default_rng(seed).standard_normal(count)
     _, filtered, _ = scipy.signal.dlsim(system, noise)
@@ -447,6 +449,7 @@ def chirp(duration=20.0, dt=0.001, f0=0.5, f1=40.0, amplitude=1.0, method='logar
                                 f'Hz of dt = {dt!r} s, got f0={f0!r}, f1={f1!r}')
     count = _sample_count(duration, dt)
     time = dt * np.arange(count)
+    import scipy.signal             # here, not at the top: see kanai_tajimi
     sweep = scipy.signal.chirp(time, f0, duration, f1, method=method)
     window = scipy.signal.windows.tukey(count, 2.0 * taper / duration)
     return GroundMotion(time, amplitude * window * sweep, 'chirp',

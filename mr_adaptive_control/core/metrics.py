@@ -8,7 +8,6 @@ Time histories are numpy arrays with time along axis 0: shape (N,) for one signa
 import math
 
 import numpy as np
-import scipy.signal
 
 from mr_adaptive_control.core import validation as check
 
@@ -138,6 +137,8 @@ def h1_frf(input_signal, output_signals, fs, nperseg=None):
     fs = check.positive('fs', fs)
     if nperseg is not None:
         nperseg = check.positive_int('nperseg', nperseg)
+    # here, not at the top: scipy.signal takes ~0.6 s to import, which every node would pay
+    import scipy.signal
     freq, pxx = scipy.signal.welch(u, fs=fs, nperseg=nperseg)
     _, pyy = scipy.signal.welch(y, fs=fs, nperseg=nperseg, axis=0)
     _, pxy = scipy.signal.csd(u[:, None], y, fs=fs, nperseg=nperseg, axis=0)
