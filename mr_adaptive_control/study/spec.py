@@ -23,6 +23,9 @@ Keys (all but ``records`` optional)::
     tradeoff: [J_rms_drift, J_rms_accel]  # a figure and a table of one against the other
     out: out/study                    # default output folder
 
+Numbers are YAML's: write ``3000.0`` or ``3.0e+3``, since PyYAML reads ``3.0e3`` as a string
+(the error then names the parameter).
+
 A study makes records x amplitudes x dampers x variants x seeds x strategies runs, plus the
 uncontrolled run each of them is normalised by (one per distinct plant and record: the
 controllers' parameters, sensor noise and voltage faults cannot change an uncontrolled
