@@ -78,19 +78,20 @@ class PlantNode(ManagedNode):
             source.attach_clock(self.get_clock())
             source.ros_time_is_active = True
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._unconfigured()
+        self.finished_and_exit = False
+        self.autostart()
+
+    def _unconfigured(self):
+        """Set what configure makes to nothing (as made, and after release)."""
         self.plant = None
         self.pubs = {}
         self._sensor_pubs = ()
         self._bundle_pub = None
-        self.clock_pub = None
-        self.run_pub = None
-        self.voltage_sub = None
-        self._timer = None
-        self._start_timer = None
+        self.clock_pub = self.run_pub = self.voltage_sub = None
+        self._timer = self._start_timer = None
         self.started = False
         self.finished = False
-        self.finished_and_exit = False
-        self.autostart()
 
     # lifecycle -----------------------------------------------------------------------------
     def configure(self):
@@ -198,14 +199,7 @@ class PlantNode(ManagedNode):
                        self.run_pub] + list(self.pubs.values()):
             if entity is not None:
                 self.destroy_entity(entity)
-        self._timer = self._start_timer = self.voltage_sub = None
-        self.clock_pub = self.run_pub = None
-        self.pubs = {}
-        self._sensor_pubs = ()
-        self._bundle_pub = None
-        self.plant = None
-        self.started = False
-        self.finished = False
+        self._unconfigured()
 
     # parameters ---------------------------------------------------------------------------
     def _apply_live(self, values, prepared):
