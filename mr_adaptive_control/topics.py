@@ -296,16 +296,14 @@ def measurement_from_values(t, values):
     applied = values.get(_APPLIED)
     applied = (applied[0][0] if len(applied[0]) == 1 else math.nan) if applied is not None \
         else 0.0
-    ground = values.get(_GROUND, 0.0)
-    force = values.get(_FORCE, 0.0)
-    if len(acc) != n or not (all(map(_isfinite, position)) and all(map(_isfinite, velocity))
-                             and all(map(_isfinite, acc)) and _isfinite(t)
-                             and _isfinite(ground) and _isfinite(force)
-                             and _isfinite(applied)):
+    if len(acc) != n:
         return None
-    return Measurement(t=t, x=np.array(position[:n]), xd=np.array(velocity[:n]),
-                       abs_acc=np.array(acc, dtype=float), ground_acc=ground, force=force,
-                       stroke=position[n], stroke_rate=velocity[n], voltage=applied)
+    # the sample vector of the kernels, made once (the Measurement's arrays are its views)
+    vector = np.array((t, values.get(_GROUND, 0.0), values.get(_FORCE, 0.0), position[n],
+                       velocity[n], applied, *position[:n], *velocity[:n], *acc), dtype=float)
+    if not np.isfinite(vector).all():
+        return None
+    return Measurement.from_vector(vector)
 
 
 def measurement_problem(values, bundle=False):
