@@ -111,6 +111,10 @@ class JointStateEncoder:
         return self._struct.pack(_CDR_LE, sec, nanosec, self._head, *position, self._middle,
                                  *velocity, self._tail)
 
+    def encode_message(self, ns, message):
+        """Return the CDR bytes stamped ``ns`` of a (position, velocity) pair."""
+        return self.encode(ns, *message)
+
 
 class Vector3StampedEncoder:
     """
@@ -157,22 +161,39 @@ class SensorEncoder:
         self._force = Vector3StampedEncoder('damper')
         self._voltage = JointStateEncoder([voltage_name])
         self._bundle = JointStateEncoder(bundle, frame_id)
+        #: the encoders of :meth:`messages`' five messages, in their order
+        self.encoders = (self._ground.encode, self._state.encode_message,
+                         self._acc.encode_message, self._force.encode,
+                         self._voltage.encode_message)
+        self.bundle_encoder = self._bundle.encode_message
 
-    def encode_bundle(self, ns, meas):
-        """Return the bundle's CDR payload (the sample vector without t)."""
-        return self._bundle.encode(ns, meas.vector[1:].tolist())
+    def messages(self, meas):
+        """
+        Return the (ground, state, acceleration, force, applied voltage) messages, decoded.
 
-    def encode(self, ns, meas):
-        """Return (ground, state, acceleration, force, applied voltage) CDR payloads."""
+        As the raw decoders give them: a float for the two Vector3 messages, a (position,
+        velocity) pair of float tuples for a JointState.
+        """
         position = meas.x.tolist()
         position.append(meas.stroke)
         velocity = meas.xd.tolist()
         velocity.append(meas.stroke_rate)
-        return (self._ground.encode(ns, float(meas.ground_acc)),
-                self._state.encode(ns, position, velocity),
-                self._acc.encode(ns, meas.abs_acc.tolist()),
-                self._force.encode(ns, float(meas.force)),
-                self._voltage.encode(ns, (float(meas.voltage),)))
+        return (float(meas.ground_acc), (tuple(position), tuple(velocity)),
+                (tuple(meas.abs_acc.tolist()), ()), float(meas.force),
+                ((float(meas.voltage),), ()))
+
+    def bundle_message(self, meas):
+        """Return the bundle's message, decoded (the sample vector without t)."""
+        return tuple(meas.vector[1:].tolist()), ()
+
+    def encode_bundle(self, ns, meas):
+        """Return the bundle's CDR payload (the sample vector without t)."""
+        return self.bundle_encoder(ns, self.bundle_message(meas))
+
+    def encode(self, ns, meas):
+        """Return (ground, state, acceleration, force, applied voltage) CDR payloads."""
+        return tuple(encode(ns, message)
+                     for encode, message in zip(self.encoders, self.messages(meas)))
 
 
 def _header_end(data):

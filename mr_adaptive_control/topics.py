@@ -366,7 +366,9 @@ class MeasurementEncoder(cdr.SensorEncoder):
     Pack the plant's five sensor topics of one Measurement, as :func:`measurement_messages`.
 
     ``encode(ns, meas)`` returns the payloads in the order of :data:`MEASUREMENT_TOPICS`,
-    ``encode_bundle(ns, meas)`` the /structure/measurement payload; ``n`` floors.
+    ``encode_bundle(ns, meas)`` the /structure/measurement payload; ``messages(meas)`` and
+    ``bundle_message(meas)`` the same messages as :func:`raw_decoder` decodes those payloads
+    (what this process's subscriptions get); ``n`` floors.
     """
 
     def __init__(self, n, frame_id='ground'):

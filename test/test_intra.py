@@ -105,6 +105,42 @@ def test_a_reader_in_another_context_gets_dds_and_the_local_one_no_duplicate(ctx
     assert _stamps(remote) == list(range(40)) and pub.dds_writes == 40
 
 
+def test_a_value_goes_decoded_to_takers_and_as_cdr_to_raw_and_remote_readers(ctx):
+    """publish_value: no CDR for value takers alone; bytes that decode to it for the rest."""
+    c, other = ctx(), ctx()
+    pub = intra.publisher(c.node('a'), JointState, TOPIC, T.SAMPLE_QOS)
+    encoded = []
+    encoder = cdr.JointStateEncoder(['v'])
+
+    def encode(ns, message):
+        encoded.append(ns)
+        return encoder.encode_message(ns, message)
+    taken, raw, remote = [], [], []
+    intra.subscribe(c.node('b'), JointState, TOPIC, raw.append, T.SAMPLE_QOS,
+                    take=lambda ns, value: taken.append((ns, value)))
+    assert c.spin_until(lambda: pub.get_subscription_count() == 1)
+    messages = [((k / 3.0,), ()) for k in range(20)]
+    for k in range(10):
+        intra.publish_value(pub, k, messages[k], encode)
+    assert c.spin_until(lambda: len(taken) >= 10)
+    assert taken == list(enumerate(messages[:10])) and not raw and not encoded
+    assert pub.dds_writes == 0
+    intra.subscribe(c.node('c'), JointState, TOPIC, raw.append, T.SAMPLE_QOS)
+    intra.subscribe(other.node('far'), JointState, TOPIC, remote.append, T.SAMPLE_QOS)
+    assert c.spin_until(lambda: pub.get_subscription_count() == 3)
+    for k in range(10, 20):
+        intra.publish_value(pub, k, messages[k], encode)
+    assert c.spin_until(lambda: len(taken) >= 20 and len(raw) >= 10)
+    assert other.spin_until(lambda: len(remote) >= 10)
+    c.spin_until(lambda: False, timeout=0.2)          # a duplicate would come now
+    assert taken == list(enumerate(messages)) and encoded == list(range(10, 20))
+    decode = cdr.JointStateDecoder().decode
+    for received in (raw, remote):
+        assert [decode(data) for data in received] == [
+            (k, *messages[k]) for k in range(10, 20)]
+    assert pub.dds_writes == 10
+
+
 def test_a_topic_nobody_reads_costs_no_dds_write_until_a_reader_matches(ctx):
     c, other = ctx(), ctx()
     pub = intra.publisher(c.node('a'), JointState, TOPIC, T.SAMPLE_QOS)

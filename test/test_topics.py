@@ -104,11 +104,16 @@ def test_packed_measurement_round_trips_through_the_raw_decoders():
     meas = Measurement(t=0.5, x=rng.normal(size=3), xd=rng.normal(size=3),
                        abs_acc=rng.normal(size=3), ground_acc=0.1 / 3, force=1e3 / 7,
                        stroke=-1e-3 / 3, stroke_rate=2.0 / 3, voltage=2.25 / 7)
-    payloads = T.MeasurementEncoder(3).encode(500_000_000, meas)
+    encoder = T.MeasurementEncoder(3)
+    payloads = encoder.encode(500_000_000, meas)
     values = {}
-    for topic, data in zip(T.MEASUREMENT_TOPICS, payloads):
+    for topic, data, message in zip(T.MEASUREMENT_TOPICS, payloads, encoder.messages(meas)):
         ns, values[topic.name] = T.raw_decoder(topic)(data)
         assert ns == 500_000_000
+        # what intra-process delivery hands over instead of the bytes
+        assert values[topic.name] == message and type(message) is type(values[topic.name])
+    bundle = T.raw_decoder(T.STRUCTURE_MEASUREMENT)(encoder.encode_bundle(500_000_000, meas))
+    assert bundle == (500_000_000, encoder.bundle_message(meas))
     back = T.measurement_from_values(0.5, values)
     for field in ('x', 'xd', 'abs_acc'):
         assert np.array_equal(getattr(back, field), getattr(meas, field))

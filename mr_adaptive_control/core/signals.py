@@ -76,13 +76,17 @@ class Measurement:
     @classmethod
     def from_vector(cls, vector):
         """Return the Measurement of a sample vector (the module doc's layout; no copy)."""
-        n = sample_floors(vector)
-        x, xd, acc = (vector[SAMPLE_X + i * n:SAMPLE_X + (i + 1) * n] for i in range(3))
-        meas = cls(t=float(vector[SAMPLE_T]), x=x, xd=xd, abs_acc=acc,
-                   ground_acc=float(vector[SAMPLE_GROUND]), force=float(vector[SAMPLE_FORCE]),
-                   stroke=float(vector[SAMPLE_STROKE]), stroke_rate=float(vector[SAMPLE_RATE]),
-                   voltage=float(vector[SAMPLE_VOLTAGE]))
-        meas.__dict__['vector'] = vector          # seeds the cached_property below
+        n = (vector.size - SAMPLE_X) // 3
+        scalars = vector[:SAMPLE_X].tolist()
+        meas = object.__new__(cls)
+        # the fields set as the frozen dataclass's __init__ would, in one go (a controller
+        # node makes one per sample); 'vector' seeds the cached_property below
+        meas.__dict__.update(
+            t=scalars[SAMPLE_T], x=vector[SAMPLE_X:SAMPLE_X + n],
+            xd=vector[SAMPLE_X + n:SAMPLE_X + 2 * n], abs_acc=vector[SAMPLE_X + 2 * n:],
+            ground_acc=scalars[SAMPLE_GROUND], force=scalars[SAMPLE_FORCE],
+            stroke=scalars[SAMPLE_STROKE], stroke_rate=scalars[SAMPLE_RATE],
+            voltage=scalars[SAMPLE_VOLTAGE], vector=vector)
         return meas
 
     @cached_property

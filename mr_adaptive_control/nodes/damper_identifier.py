@@ -22,7 +22,7 @@ from mr_adaptive_control import builders, cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.identifier import ESTIMATE_FIELDS
 from mr_adaptive_control.nodes.runner import main_for
-from mr_adaptive_control.nodes.sample_node import Output, SampleNode
+from mr_adaptive_control.nodes.sample_node import Output, positions, SampleNode
 
 
 class DamperIdentifierNode(SampleNode):
@@ -38,7 +38,7 @@ class DamperIdentifierNode(SampleNode):
     def outputs_of(self, values):
         """/damper/estimate, named by ``ESTIMATE_FIELDS``; NaNs for an invalid sample."""
         fields = list(ESTIMATE_FIELDS)
-        return (Output(T.DAMPER_ESTIMATE, cdr.JointStateEncoder(fields).encode,
+        return (Output(T.DAMPER_ESTIMATE, positions, cdr.JointStateEncoder(fields).encode_message,
                        [math.nan] * len(fields)),)
 
     def compute(self, k, meas, parts, held):

@@ -4,9 +4,12 @@ Intra-process delivery of the contract topics between nodes composed in one proc
 rclcpp composes nodes with intra-process communication; rclpy has none, so a message between
 two nodes of one process costs a DDS write and a take (about 10 us each here). This module
 gives the package's nodes the same shortcut: a publisher made by :func:`publisher` hands its
-CDR bytes straight to the raw callbacks of the same context's subscriptions made by
+messages straight to the callbacks of the same context's subscriptions made by
 :func:`subscribe` on the same topic, and writes to DDS only when a reader outside this
-registry (another process, a typed subscription, a tool) is matched.
+registry (another process, a typed subscription, a tool) is matched. A message sent with
+:func:`publish_value` goes as its decoded value (stamp, value) to the subscriptions that take
+values, as rclcpp hands over the message itself: it is serialised only for a subscription
+that takes raw bytes or for DDS, and the value is the one decoding those bytes would give.
 
 Delivery stays asynchronous, as over DDS: :meth:`LocalPublisher.publish` queues the bytes and
 wakes the executor with one tiny message on a hidden per-node topic (the EventsExecutor has no
@@ -28,9 +31,11 @@ message it already got here is recognised by its bytes and dropped.
 
 Limits: a publisher counts matched DDS readers beyond its local subscriptions as readers
 elsewhere, so while a local subscription's own reader is still being discovered (start-up),
-a reader elsewhere may miss messages, as it would miss them before its own discovery; a
-lockstep graph paces itself on its controllers only, so a slow reader elsewhere (another
-process) must keep up or lose messages to its keep-last queue.
+a reader elsewhere may miss messages, as it would miss them before its own discovery; it
+reads that count once per drain or delivering callback, so a reader matched during one (at
+most :data:`DRAIN_BUDGET_S`) gets the messages from the next one on; a lockstep graph
+paces itself on its controllers only, so a slow reader elsewhere (another process) must
+keep up or lose messages to its keep-last queue.
 
 ``intra_process: false`` (a shared parameter) turns the shortcut off for a node.
 """
@@ -82,6 +87,7 @@ class _Bus:
         self.draining = False
         self.in_callback = False         # a callback of :func:`delivering` is running
         self.pushed = 0                  # messages ever queued
+        self.turn = 0                    # drains and delivering callbacks ever started
 
     def route(self, topic_name):
         """Give the local subscriptions of ``topic_name`` their wake once it has a publisher."""
@@ -103,6 +109,7 @@ class _Bus:
         """Deliver queued messages in order, for at most DRAIN_BUDGET_S."""
         self.armed = None
         self.draining = True
+        self.turn += 1
         queue = self.queue
         end = time.monotonic() + DRAIN_BUDGET_S
         try:
@@ -110,7 +117,11 @@ class _Bus:
                 sub = queue.popleft()
                 if not sub.pending or sub.closed:
                     continue
-                sub.callback(sub.pending.popleft())
+                item = sub.pending.popleft()
+                if item.__class__ is bytes:
+                    sub.callback(item)
+                else:
+                    sub.take(*item)
                 if time.monotonic() > end:
                     break
         finally:
@@ -126,19 +137,25 @@ class _Bus:
 
 
 class LocalSubscription:
-    """One raw callback registered for intra-process delivery (see :func:`subscribe`)."""
+    """
+    One raw callback registered for intra-process delivery (see :func:`subscribe`).
 
-    def __init__(self, bus, node, callback, depth):
+    ``take(stamp ns, value)``, if given, receives the messages sent as values
+    (:meth:`LocalPublisher.publish_value`); ``callback(data)`` everything else.
+    """
+
+    def __init__(self, bus, node, callback, depth, take=None):
         self.bus = bus
         self.node = node
         self.callback = callback
+        self.take = take
         self.pending = collections.deque(maxlen=depth)
         self.expected = collections.OrderedDict()
         self.closed = False
         self.wake = None                 # the node's _Waker, once a local publisher exists
 
-    def push(self, data):
-        self.pending.append(data)
+    def push(self, item):
+        self.pending.append(item)
         self.bus.queue.append(self)
         self.bus.pushed += 1
         self.bus.arm(self)
@@ -171,21 +188,57 @@ class LocalPublisher:
         bus.route(self.topic_name)
         #: messages also written to DDS (for readers outside the registry)
         self.dds_writes = 0
+        self._readers = (-1, 0)          # (bus turn, matched DDS readers then)
+
+    def _elsewhere(self):
+        """
+        Return whether a DDS reader outside the registry is matched.
+
+        The DDS readers of local subscriptions are matched too, so only a count beyond them
+        is (a volatile topic's message reaches only readers matched now: none, no write; a
+        DDS write costs 20-40 us, and a graph has topics nobody reads, e.g. in bench). Read
+        once per drain or delivering callback: rclpy's count costs 1 us a call.
+        """
+        bus = self.bus
+        if bus.draining or bus.in_callback:
+            turn, count = self._readers
+            if turn != bus.turn:
+                count = self.dds.get_subscription_count()
+                self._readers = (bus.turn, count)
+        else:
+            count = self.dds.get_subscription_count()
+        return count > len(self._local)
 
     def publish(self, data):
         """Send CDR ``data`` (bytes) to local subscriptions, and to DDS if anyone else reads."""
         local = self._local
-        if not local:
-            # a volatile topic's message reaches only readers matched now: none, no write
-            # (a DDS write costs 20-40 us; a graph has topics nobody reads, e.g. in bench)
-            if self.dds.get_subscription_count():
-                self.dds_writes += 1
-                self.dds.publish(data)
-            return
         for sub in local:
             sub.push(data)
-        # the DDS readers of local subscriptions are matched too: write only for the others
-        if self.dds.get_subscription_count() > len(local):
+        if self._elsewhere():
+            for sub in local:
+                sub.expect(data)
+            self.dds_writes += 1
+            self.dds.publish(data)
+
+    def publish_value(self, ns, value, encode):
+        """
+        Send the message whose decoded value is ``value`` stamped ``ns`` (see the module doc).
+
+        ``encode(ns, value)`` returns its CDR bytes, called only if a subscription takes bytes
+        or a DDS reader elsewhere is matched.
+        """
+        data = None
+        local = self._local
+        for sub in local:
+            if sub.take is not None:
+                sub.push((ns, value))
+            else:
+                if data is None:
+                    data = encode(ns, value)
+                sub.push(data)
+        if self._elsewhere():
+            if data is None:
+                data = encode(ns, value)
             for sub in local:
                 sub.expect(data)
             self.dds_writes += 1
@@ -220,6 +273,7 @@ def delivering(node, callback):
         if bus.in_callback or bus.draining:
             return callback(*args)
         bus.in_callback = True
+        bus.turn += 1
         pushed = bus.pushed
         try:
             return callback(*args)
@@ -245,18 +299,27 @@ def publisher(node, msg_class, name, qos):
     return LocalPublisher(_bus(node), pub) if enabled(node) else pub
 
 
-def subscribe(node, msg_class, name, callback, qos):
+def publish_value(pub, ns, value, encode):
+    """Publish the message of decoded ``value`` stamped ``ns`` on ``pub`` (local or rclpy)."""
+    if pub.__class__ is LocalPublisher:
+        pub.publish_value(ns, value, encode)
+    else:
+        pub.publish(encode(ns, value))
+
+
+def subscribe(node, msg_class, name, callback, qos, take=None):
     """
     Subscribe ``callback(data: bytes)`` to ``name``; return the rclpy subscription.
 
     With intra-process delivery enabled, messages of this process's :class:`LocalPublisher`
-    come through the registry and the rest through DDS.
+    come through the registry (those sent as values to ``take(stamp ns, value)``, if given)
+    and the rest through DDS.
     """
     if not enabled(node):
         return node.create_subscription(msg_class, name, callback, qos, raw=True)
     bus = _bus(node)
     depth = None if qos.history == HistoryPolicy.KEEP_ALL else max(1, qos.depth)
-    local = LocalSubscription(bus, node, callback, depth)
+    local = LocalSubscription(bus, node, callback, depth, take)
     sub = node.create_subscription(msg_class, name, delivering(node, local.from_dds), qos,
                                    raw=True)
     bus.subscriptions.setdefault(sub.topic_name, []).append(local)

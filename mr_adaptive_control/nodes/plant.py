@@ -12,7 +12,8 @@ The plant is the time source, so in lockstep its own ROS clock is simulated time
 t_k as it publishes sample k: its ``/diagnostics`` share the time base of everything else.
 The voltage on ``/damper/voltage`` stamped t_k is what the plant applies over [t_k, t_k+1]
 (clipped into [0, v_max] by the core). Sensor messages go out as CDR packed by
-``topics.MeasurementEncoder``; the voltage is taken raw and unpacked. With ``sensor_bundle``
+``topics.MeasurementEncoder`` (to the nodes of this process as their decoded values,
+``nodes/intra.py``); the voltage is taken raw and unpacked. With ``sensor_bundle``
 the same values also go out first as one ``/structure/measurement`` message, which is what
 the controllers then read (the five topics are written to DDS only if something reads them).
 
@@ -117,7 +118,8 @@ class PlantNode(ManagedNode):
         self._decode_voltage = cdr.JointStateDecoder().decode
         self.voltage_sub = intra.subscribe(self, T.message_class(T.VOLTAGE),
                                            T.node_name_of(T.VOLTAGE), self._on_voltage,
-                                           T.sample_qos(T.VOLTAGE, reliability))
+                                           T.sample_qos(T.VOLTAGE, reliability),
+                                           take=self._take_voltage)
         self.started = False
         self.finished = False
         self.waiting = False
@@ -258,15 +260,17 @@ class PlantNode(ManagedNode):
             if k % self._clock_every == 0:
                 self.clock_pub.publish(cdr.encode_clock(ns))
         meas = self.plant.measure()
-        payloads = self._encoder.encode(ns, meas)
+        encoder = self._encoder
+        messages = encoder.messages(meas)
         now = time.monotonic()
         if k < self.publish_wall.size:
             self.publish_wall[k] = now
         self._sent_wall = now
         if self._bundle_pub is not None:
-            self._bundle_pub.publish(self._encoder.encode_bundle(ns, meas))
-        for pub, data in zip(self._sensor_pubs, payloads):
-            pub.publish(data)
+            intra.publish_value(self._bundle_pub, ns, encoder.bundle_message(meas),
+                                encoder.bundle_encoder)
+        for pub, message, encode in zip(self._sensor_pubs, messages, encoder.encoders):
+            intra.publish_value(pub, ns, message, encode)
         if self.steps and k >= self.steps:
             self._finish()
             return
@@ -279,6 +283,13 @@ class PlantNode(ManagedNode):
         except ValueError:
             self.future += 1
             return
+        self._voltage_arrived(arrived, ns, position)
+
+    def _take_voltage(self, ns, message):
+        """Take a voltage from a node of this process, decoded already (``nodes/intra.py``)."""
+        self._voltage_arrived(time.monotonic(), ns, message[0])
+
+    def _voltage_arrived(self, arrived, ns, position):
         k = self.sample_clock.index(ns)
         if k is None:
             self.future += 1

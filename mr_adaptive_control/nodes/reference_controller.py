@@ -15,23 +15,27 @@ import math
 from mr_adaptive_control import builders, cdr
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.nodes.runner import main_for
-from mr_adaptive_control.nodes.sample_node import Output, SampleNode
+from mr_adaptive_control.nodes.sample_node import Output, positions, SampleNode
 
 
 class TelemetryEncoder:
-    """Encode a core object's telemetry dict as a JointState named by its keys."""
+    """A core object's telemetry dict as a JointState named by its keys."""
 
     def __init__(self):
         self._names = None
-        self._encode = None
+        self._encoder = None
 
-    def encode(self, ns, telemetry):
-        """Return the CDR of ``telemetry`` ({name: value}) stamped ``ns``."""
+    def message(self, telemetry):
+        """Return the message of ``telemetry`` ({name: value}); :meth:`encode` names it."""
         names = tuple(telemetry)
         if names != self._names:
             self._names = names
-            self._encode = cdr.JointStateEncoder(names).encode
-        return self._encode(ns, [float(v) for v in telemetry.values()])
+            self._encoder = cdr.JointStateEncoder(names)
+        return positions(telemetry.values())
+
+    def encode(self, ns, message):
+        """Return the CDR stamped ``ns`` of the last :meth:`message`, named by its keys."""
+        return self._encoder.encode_message(ns, message)
 
 
 class ReferenceControllerNode(SampleNode):
@@ -47,8 +51,10 @@ class ReferenceControllerNode(SampleNode):
 
     def outputs_of(self, values):
         """f_c (NaN for an invalid sample) and the controller's state (nothing then)."""
-        return (Output(T.FORCE_COMMAND, cdr.Vector3StampedEncoder('damper').encode, math.nan),
-                Output(self.STATE_TOPIC, TelemetryEncoder().encode))
+        telemetry = TelemetryEncoder()
+        return (Output(T.FORCE_COMMAND, float, cdr.Vector3StampedEncoder('damper').encode,
+                       math.nan),
+                Output(self.STATE_TOPIC, telemetry.message, telemetry.encode))
 
     def compute(self, k, meas, parts, held):
         """Return f_c and the telemetry of sample k (invalid if f_c is not finite)."""

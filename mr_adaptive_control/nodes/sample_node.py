@@ -80,18 +80,31 @@ class Output:
     """
     One output topic of a sample node, like a ros2_control command interface.
 
-    ``topic``: the contract topic; ``encode(ns, value)``: the CDR of one value stamped ``ns``;
-    ``fail_safe``: the value published for an invalid sample (None: nothing is published on
-    this topic then). ``pub`` is the publisher, set while the node is configured.
+    ``topic``: the contract topic; ``message(value)``: the message of one value as
+    :func:`topics.raw_decoder` decodes it (JointState: a (position, velocity) pair of float
+    tuples; WrenchStamped: a float), what this process's subscriptions get without CDR;
+    ``encode(ns, message)``: its CDR stamped ``ns``; ``fail_safe``: the value published for
+    an invalid sample (None: nothing is published on this topic then). ``pub`` is the
+    publisher, set while the node is configured.
     """
 
-    __slots__ = ('topic', 'encode', 'fail_safe', 'pub')
+    __slots__ = ('topic', 'message', 'encode', 'fail_safe', 'pub')
 
-    def __init__(self, topic, encode, fail_safe=None):
+    def __init__(self, topic, message, encode, fail_safe=None):
         self.topic = topic
+        self.message = message
         self.encode = encode
         self.fail_safe = fail_safe
         self.pub = None
+
+    def publish(self, ns, value):
+        """Publish ``value`` stamped ``ns``."""
+        intra.publish_value(self.pub, ns, self.message(value), self.encode)
+
+
+def positions(values):
+    """Return the JointState message of ``values`` in its position vector (floats)."""
+    return tuple(map(float, values)), ()
 
 
 class SampleNode(ManagedNode):
@@ -171,12 +184,12 @@ class SampleNode(ManagedNode):
         A non-finite voltage is published as ``fail_safe_voltage``, and so is an invalid
         sample's.
         """
-        encode = cdr.JointStateEncoder([T.VOLTAGE_NAME]).encode
         v_max, fail_safe = float(self.params['v_max']), self.fail_safe
 
-        def encode_voltage(ns, voltage):
-            return encode(ns, (clip_voltage(voltage, v_max, fail_safe),))
-        return Output(T.VOLTAGE, encode_voltage, fail_safe)
+        def message(voltage):
+            return (clip_voltage(voltage, v_max, fail_safe),), ()
+        return Output(T.VOLTAGE, message, cdr.JointStateEncoder([T.VOLTAGE_NAME]).encode_message,
+                      fail_safe)
 
     # lifecycle ---------------------------------------------------------------------------
     def configure(self):
@@ -368,7 +381,11 @@ class SampleNode(ManagedNode):
         self._subscribe_raw(T.STRUCTURE_MEASUREMENT, take)
 
     def _subscribe_raw(self, topic, take):
-        """Subscribe to ``topic`` as raw CDR; ``take(stamp ns, value)`` gets what decodes."""
+        """
+        Subscribe to ``topic`` as raw CDR; ``take(stamp ns, value)`` gets what decodes.
+
+        Messages of this process's nodes come decoded already (``nodes/intra.py``).
+        """
         decode = T.raw_decoder(topic)
 
         def callback(data):
@@ -381,8 +398,12 @@ class SampleNode(ManagedNode):
                 return
             take(ns, value)
 
+        def take_local(ns, value):
+            if self.active:
+                take(ns, value)
+
         self._subs.append(intra.subscribe(self, T.message_class(topic), T.node_name_of(topic),
-                                          callback, self.qos(topic)))
+                                          callback, self.qos(topic), take=take_local))
 
     def qos(self, topic):
         """Return the QoS of ``topic`` under this node's ``sample_reliability``."""
@@ -431,7 +452,7 @@ class SampleNode(ManagedNode):
         if isinstance(values, tuple):
             ns = self.sample_clock.ns(k)
             for output, value in zip(self.outputs, values):
-                output.pub.publish(output.encode(ns, value))
+                output.publish(ns, value)
             if self.sample_warning is not None:
                 diag.report(WARN, self.sample_warning)
             elif held:
@@ -454,12 +475,11 @@ class SampleNode(ManagedNode):
         ns = self.sample_clock.ns(k)
         for output, value in zip(self.outputs, values):
             if value is not None:
-                output.pub.publish(output.encode(ns, value))
+                output.publish(ns, value)
 
     def publish_fail_safe_voltage(self, k):
         """Publish ``fail_safe_voltage`` on /damper/voltage stamped t_k."""
-        output = self.voltage_output
-        output.pub.publish(output.encode(self.sample_clock.ns(k), self.fail_safe))
+        self.voltage_output.publish(self.sample_clock.ns(k), self.fail_safe)
 
     def _watch(self):
         if not self.active or self.last_sample_wall is None:
