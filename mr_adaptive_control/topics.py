@@ -298,12 +298,13 @@ def measurement_from_values(t, values):
         else 0.0
     if len(acc) != n:
         return None
-    # the sample vector of the kernels, made once (the Measurement's arrays are its views)
-    vector = np.array((t, values.get(_GROUND, 0.0), values.get(_FORCE, 0.0), position[n],
-                       velocity[n], applied, *position[:n], *velocity[:n], *acc), dtype=float)
-    if not np.isfinite(vector).all():
+    sample = (t, values.get(_GROUND, 0.0), values.get(_FORCE, 0.0), position[n], velocity[n],
+              applied, *position[:n], *velocity[:n], *acc)
+    # one sum instead of a test per value, as core.signals.finite_sample
+    if not _isfinite(sum(sample)):
         return None
-    return Measurement.from_vector(vector)
+    # the sample vector of the kernels, made once (the Measurement's arrays are its views)
+    return Measurement.from_vector(np.array(sample, dtype=float))
 
 
 def measurement_problem(values, bundle=False):
