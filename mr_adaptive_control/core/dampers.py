@@ -4,10 +4,11 @@ MR damper models for the simulated plant.
 Each model is a small class holding its parameters as a float64 vector ``params`` and an
 internal state vector, and a numba-compiled right-hand side of the common signature::
 
-    force = rhs(state, stroke, stroke_rate, voltage, params, dstate_out)
+    force = rhs(state, at, stroke, stroke_rate, voltage, params, dstate_out, dat)
 
-(reached through :func:`damper_rhs` with the class's ``model_id``),
-which writes d(state)/dt into ``dstate_out`` and returns the damper force (N) for the given
+(reached through :func:`damper_rhs_at` with the class's ``model_id``, or :func:`damper_rhs`
+for whole vectors), which reads the state from ``state[at:]``, writes d(state)/dt into
+``dstate_out[dat:]`` and returns the damper force (N) for the given
 state, damper displacement ``stroke`` (m), velocity ``stroke_rate`` (m/s) and commanded voltage
 (V). The plant integrates structure and damper together through it, so every model plugs
 into the same integrator. A positive force opposes a positive stroke rate.
@@ -31,18 +32,18 @@ from mr_adaptive_control.core.jit import kernel
 NO_DAMPER_ID, PAPER_ID, BOUC_WEN_ID, SPENCER_ID = 0, 1, 2, 3
 
 
-@kernel
-def _no_damper_rhs(state, stroke, stroke_rate, voltage, params, dstate):
-    dstate[0] = 0.0
+@kernel(inline='always')
+def _no_damper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
+    dstate[dat] = 0.0
     return 0.0
 
 
-@kernel
-def _paper_rhs(state, stroke, stroke_rate, voltage, params, dstate):
+@kernel(inline='always')
+def _paper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
     # params: sigma_a, sigma_0, sigma_1, sigma_2, sigma_b, a_0
-    z = state[0]
+    z = state[at]
     zdot = stroke_rate - params[1] * params[5] * abs(stroke_rate) * z      # eq. (2)
-    dstate[0] = zdot
+    dstate[dat] = zdot
     return (params[0] * z + params[1] * z * voltage + params[2] * zdot    # eq. (1)
             + params[3] * stroke_rate + params[4] * stroke_rate * voltage)
 
@@ -146,7 +147,7 @@ class PaperDamper(DamperModel):
         return np.array([sa, s0, s0 * s1 * a0, s1 + s2, sb])
 
 
-@kernel
+@kernel(inline='always')
 def _hysteretic_rate(z, rate, gamma, beta, a, n):
     """Bouc-Wen evolution z' = -gamma |r| z |z|^(n-1) - beta r |z|^n + A r for the rate r."""
     az = abs(z)
@@ -159,56 +160,64 @@ def _hysteretic_rate(z, rate, gamma, beta, a, n):
     return -gamma * abs(rate) * z * zn1 - beta * rate * zn1 * az + a * rate
 
 
-@kernel
-def _filtered_voltage(u, voltage, eta, filtered, dstate_u):
-    """Voltage the fluid sees and d(u)/dt into ``dstate_u[0]``: u' = -eta (u - v) or u = v."""
+@kernel(inline='always')
+def _filtered_voltage(u, voltage, eta, filtered, dstate, dat):
+    """Voltage the fluid sees and d(u)/dt into ``dstate[dat]``: u' = -eta (u - v) or u = v."""
     if filtered > 0.5:
-        dstate_u[0] = -eta * (u - voltage)
+        dstate[dat] = -eta * (u - voltage)
         return u
-    dstate_u[0] = 0.0
+    dstate[dat] = 0.0
     return voltage
 
 
-@kernel
-def _bouc_wen_rhs(state, stroke, stroke_rate, voltage, params, dstate):
+@kernel(inline='always')
+def _bouc_wen_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
     # params: c0a, c0b, alpha_a, alpha_b, gamma, beta, A, n, eta, filtered; state: z, u
-    u = _filtered_voltage(state[1], voltage, params[8], params[9], dstate[1:])
-    dstate[0] = _hysteretic_rate(state[0], stroke_rate, params[4], params[5], params[6],
-                                 params[7])
-    return (params[0] + params[1] * u) * stroke_rate + (params[2] + params[3] * u) * state[0]
+    u = _filtered_voltage(state[at + 1], voltage, params[8], params[9], dstate, dat + 1)
+    dstate[dat] = _hysteretic_rate(state[at], stroke_rate, params[4], params[5], params[6],
+                                   params[7])
+    return (params[0] + params[1] * u) * stroke_rate + (params[2] + params[3] * u) * state[at]
 
 
-@kernel
-def _spencer_rhs(state, stroke, stroke_rate, voltage, params, dstate):
+@kernel(inline='always')
+def _spencer_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
     # params: c0a, c0b, k0, c1a, c1b, k1, x0 (0 without preload), alpha_a, alpha_b, gamma,
     # beta, A, n, eta, filtered; state: y, z, u
-    u = _filtered_voltage(state[2], voltage, params[13], params[14], dstate[2:])
+    u = _filtered_voltage(state[at + 2], voltage, params[13], params[14], dstate, dat + 2)
     c0 = params[0] + params[1] * u
     c1 = params[3] + params[4] * u
     alpha = params[7] + params[8] * u
-    z = state[1]
-    ydot = (alpha * z + c0 * stroke_rate + params[2] * (stroke - state[0])) / (c0 + c1)
-    dstate[0] = ydot
-    dstate[1] = _hysteretic_rate(z, stroke_rate - ydot, params[9], params[10], params[11],
-                                 params[12])
+    z = state[at + 1]
+    ydot = (alpha * z + c0 * stroke_rate + params[2] * (stroke - state[at])) / (c0 + c1)
+    dstate[dat] = ydot
+    dstate[dat + 1] = _hysteretic_rate(z, stroke_rate - ydot, params[9], params[10],
+                                       params[11], params[12])
     return c1 * ydot + params[5] * (stroke - params[6])
 
 
-@kernel
-def damper_rhs(model_id, state, stroke, stroke_rate, voltage, params, dstate):
+@kernel(inline='always')
+def damper_rhs_at(model_id, state, at, stroke, stroke_rate, voltage, params, dstate, dat):
     """
     Dispatch to the right-hand side of model ``model_id`` (the class attribute).
 
+    The model's state is ``state[at:]`` and its derivative goes to ``dstate[dat:]``: offsets
+    into flat vectors rather than views, so the plant's integrator makes no array per stage.
     One compiled entry point with the models' functions as globals (not as first-class
     function arguments) is what lets numba cache the plant's integrator between processes.
     """
     if model_id == PAPER_ID:
-        return _paper_rhs(state, stroke, stroke_rate, voltage, params, dstate)
+        return _paper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
     if model_id == BOUC_WEN_ID:
-        return _bouc_wen_rhs(state, stroke, stroke_rate, voltage, params, dstate)
+        return _bouc_wen_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
     if model_id == SPENCER_ID:
-        return _spencer_rhs(state, stroke, stroke_rate, voltage, params, dstate)
-    return _no_damper_rhs(state, stroke, stroke_rate, voltage, params, dstate)
+        return _spencer_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
+    return _no_damper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
+
+
+@kernel
+def damper_rhs(model_id, state, stroke, stroke_rate, voltage, params, dstate):
+    """:func:`damper_rhs_at` of a whole state vector: d(state)/dt into ``dstate``."""
+    return damper_rhs_at(model_id, state, 0, stroke, stroke_rate, voltage, params, dstate, 0)
 
 
 def _bouc_wen_shape(gamma, beta, a, n):
@@ -399,7 +408,7 @@ def _drive_stroke(model_id, params, state, amplitude, omega, voltages, dt, subst
     """RK4 of the damper state under x = amplitude sin(omega t); forces[i] at t = i dt."""
     q = state.size
     h = dt / substeps
-    k = np.empty((4, q))
+    k = np.empty(4 * q)                     # the stages' derivatives, one after the other
     trial = np.empty(q)
     scratch = np.empty(q)
     offsets = (0.0, 0.5, 0.5, 1.0)
@@ -411,12 +420,13 @@ def _drive_stroke(model_id, params, state, amplitude, omega, voltages, dt, subst
             for stage in range(4):
                 frac = offsets[stage]
                 for j in range(q):
-                    trial[j] = state[j] if stage == 0 else state[j] + frac * h * k[stage - 1, j]
+                    trial[j] = (state[j] if stage == 0 else
+                                state[j] + frac * h * k[(stage - 1) * q + j])
                 t = t0 + frac * h
-                damper_rhs(model_id, trial, amplitude * math.sin(omega * t),
-                           amplitude * omega * math.cos(omega * t), v, params, k[stage])
+                damper_rhs_at(model_id, trial, 0, amplitude * math.sin(omega * t),
+                              amplitude * omega * math.cos(omega * t), v, params, k, stage * q)
             for j in range(q):
-                state[j] += h / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+                state[j] += h / 6.0 * (k[j] + 2.0 * k[q + j] + 2.0 * k[2 * q + j] + k[3 * q + j])
         t = (i + 1) * dt
         forces[i + 1] = damper_rhs(model_id, state, amplitude * math.sin(omega * t),
                                    amplitude * omega * math.cos(omega * t), v, params,

@@ -5,7 +5,7 @@ One call of :meth:`Plant.step` advances from t_k to t_k+1 = t_k + dt with the vo
 (zero-order hold). Inside, structure and damper are integrated together by classical RK4 with
 ``substeps`` equal substeps (the damper models are nonlinear and some are stiff); the ground
 acceleration is interpolated linearly between samples. The integrator is compiled with numba
-and reaches the damper through :func:`dampers.damper_rhs`, so every model shares it.
+and reaches the damper through :func:`dampers.damper_rhs_at`, so every model shares it.
 """
 
 import math
@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from mr_adaptive_control.core import validation as check
-from mr_adaptive_control.core.dampers import damper_rhs, NoDamper
+from mr_adaptive_control.core.dampers import damper_rhs_at, NoDamper
 from mr_adaptive_control.core.jit import kernel
 from mr_adaptive_control.core.signals import (Measurement, SAMPLE_FORCE, SAMPLE_GROUND,
                                               SAMPLE_RATE, SAMPLE_STROKE, SAMPLE_T,
@@ -21,38 +21,44 @@ from mr_adaptive_control.core.signals import (Measurement, SAMPLE_FORCE, SAMPLE_
 from mr_adaptive_control.core.structure import ShearBuilding
 
 
-@kernel
-def _stroke(gamma, s):
-    """Return the damper's stroke -gamma^T x and stroke rate -gamma^T x' at the state s."""
+@kernel(inline='always')
+def _stroke(gamma, s, at):
+    """Return the stroke -gamma^T x and stroke rate -gamma^T x' of the state s[at:at + 2 n]."""
     n = gamma.size
     stroke = 0.0
     rate = 0.0
     for i in range(n):
-        stroke -= gamma[i] * s[i]
-        rate -= gamma[i] * s[n + i]
+        stroke -= gamma[i] * s[at + i]
+        rate -= gamma[i] * s[at + n + i]
     return stroke, rate
 
 
-@kernel
-def _derivative(model_id, a, bf, bg, c, gamma, s, d, voltage, ag, params, ds, dd):
-    """Write d/dt of (s, d) into (ds, dd); return the damper and structural damping powers."""
+@kernel(inline='always')
+def _derivative(model_id, a, bf, bg, c, gamma, work, trial, out, voltage, ag, params):
+    """
+    Write d/dt of the (s, d) at ``work[trial:]`` to ``work[out:]``; return the powers.
+
+    The powers: the damper's and the structural damping's. s has a.shape[0] entries, d
+    follows it.
+    """
     n = gamma.size
-    stroke, rate = _stroke(gamma, s)
-    force = damper_rhs(model_id, d, stroke, rate, voltage, params, dd)
-    m = s.size
+    m = a.shape[0]
+    stroke, rate = _stroke(gamma, work, trial)
+    force = damper_rhs_at(model_id, work, trial + m, stroke, rate, voltage, params, work,
+                          out + m)
     for i in range(m):
         acc = bf[i] * force + bg[i] * ag
         for j in range(m):
-            acc += a[i, j] * s[j]
-        ds[i] = acc
+            acc += a[i, j] * work[trial + j]
+        work[out + i] = acc
     structural = 0.0
     for i in range(n):
         for j in range(n):
-            structural += s[n + i] * c[i, j] * s[n + j]
+            structural += work[trial + n + i] * c[i, j] * work[trial + n + j]
     return force * rate, structural
 
 
-@kernel
+@kernel(inline='always')
 def _advance(model_id, a, bf, bg, c, mass, gamma, s, d, voltage, ag0, ag1, dt, substeps, params,
              energy, work):
     """
@@ -60,43 +66,47 @@ def _advance(model_id, a, bf, bg, c, mass, gamma, s, d, voltage, ag0, ag1, dt, s
 
     ``energy`` accumulates [energy dissipated by the damper, by structural damping, input by
     the ground] (J), integrated with the same RK4 weights so a run's energy balance closes.
-    ``work`` (5 x (s.size + d.size)) holds the stages' derivatives of (s, d) and the trial
-    state (allocated once by the caller: at 1 kHz an allocation costs as much as the step).
+    ``work`` (5 (s.size + d.size), allocated once by the caller: at 1 kHz an allocation costs
+    as much as the step) holds the four stages' derivatives of (s, d) and then the trial
+    state, each as one block of s.size + d.size.
     """
     h = dt / substeps
     m = s.size
     q = d.size
     n = gamma.size
-    ts, td = work[4, :m], work[4, m:]
+    width = m + q
+    trial = 4 * width
     weights = (1.0, 2.0, 2.0, 1.0)
     offsets = (0.0, 0.5, 0.5, 1.0)
     for step in range(substeps):
         for stage in range(4):
             frac = offsets[stage]
+            last = (stage - 1) * width
             for i in range(m):
-                ts[i] = s[i] if stage == 0 else s[i] + frac * h * work[stage - 1, i]
+                work[trial + i] = s[i] if stage == 0 else s[i] + frac * h * work[last + i]
             for i in range(q):
-                td[i] = d[i] if stage == 0 else d[i] + frac * h * work[stage - 1, m + i]
+                work[trial + m + i] = (d[i] if stage == 0 else
+                                       d[i] + frac * h * work[last + m + i])
             ag = ag0 + (ag1 - ag0) * (step + frac) / substeps
             damper_power, structural_power = _derivative(
-                model_id, a, bf, bg, c, gamma, ts, td, voltage, ag, params, work[stage, :m],
-                work[stage, m:])
+                model_id, a, bf, bg, c, gamma, work, trial, stage * width, voltage, ag, params)
             ground_power = 0.0
             for i in range(n):
-                ground_power -= mass[i] * ag * ts[n + i]
+                ground_power -= mass[i] * ag * work[trial + n + i]
             w = weights[stage] * h / 6.0
             energy[0] += w * damper_power
             energy[1] += w * structural_power
             energy[2] += w * ground_power
-        for i in range(m + q):
-            delta = h / 6.0 * (work[0, i] + 2.0 * work[1, i] + 2.0 * work[2, i] + work[3, i])
+        for i in range(width):
+            delta = h / 6.0 * (work[i] + 2.0 * work[width + i] + 2.0 * work[2 * width + i]
+                               + work[3 * width + i])
             if i < m:
                 s[i] += delta
             else:
                 d[i - m] += delta
 
 
-@kernel
+@kernel(inline='always')
 def ground_sample(samples, k):
     """x''_g at sample k of a record sampled on the plant's grid (zero after its end)."""
     return samples[k] if k < samples.size else 0.0
@@ -109,22 +119,29 @@ def _measure(model_id, params, acc_state, acc_force, gamma, s, d, voltage, t, ag
 
     The force is the model's at the state and the voltage applied over [t_k-1, t_k]; the
     absolute accelerations are M^-1 (gamma f - C x' - K x), eq. (15), as the acceleration rows
-    of the state matrix. ``work`` is the step's scratch (see :func:`_advance`).
+    of the state matrix (a loop, summed in index order). ``work`` is the step's scratch (see
+    :func:`_advance`); the damper's derivative, not needed here, goes to its first block.
     """
     n = gamma.size
-    stroke, rate = _stroke(gamma, s)
-    force = damper_rhs(model_id, d, stroke, rate, voltage, params, work[0, s.size:])
+    m = s.size
+    stroke, rate = _stroke(gamma, s, 0)
+    force = damper_rhs_at(model_id, d, 0, stroke, rate, voltage, params, work, m)
     sample[SAMPLE_T] = t
     sample[SAMPLE_GROUND] = ag
     sample[SAMPLE_FORCE] = force
     sample[SAMPLE_STROKE] = stroke
     sample[SAMPLE_RATE] = rate
     sample[SAMPLE_VOLTAGE] = voltage
-    sample[SAMPLE_X:SAMPLE_X + 2 * n] = s
-    sample[SAMPLE_X + 2 * n:] = acc_state @ s + acc_force * force
+    for i in range(m):
+        sample[SAMPLE_X + i] = s[i]
+    for i in range(n):
+        acc = 0.0
+        for j in range(m):
+            acc += acc_state[i, j] * s[j]
+        sample[SAMPLE_X + m + i] = acc + acc_force[i] * force
 
 
-@kernel
+@kernel(inline='always')
 def _step(model_id, a, bf, bg, c, mass, gamma, params, s, d, energy, work, dt, substeps,
           control_start, fail_safe, v_max, k, voltage, ag0, ag1):
     """
@@ -262,7 +279,7 @@ class Plant:
         self._acc_state = np.ascontiguousarray(a[n:])
         self._acc_force = np.ascontiguousarray(self._bf[n:])
         self._ground_samples = self._sample_ground_motion()
-        self._work = np.empty((5, 2 * n + self.damper.n_states))
+        self._work = np.empty(5 * (2 * n + self.damper.n_states))
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
         self.measure()
@@ -305,7 +322,7 @@ class Plant:
 
     def true_force(self):
         """Damper force (N) at the current state with the voltage currently applied."""
-        stroke, rate = _stroke(self._gamma, self.state)
+        stroke, rate = _stroke(self._gamma, self.state, 0)
         return self.damper.force(self.damper_state, stroke, rate, self.voltage)[0]
 
     def _sample_vector(self):
