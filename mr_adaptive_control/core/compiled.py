@@ -46,7 +46,7 @@ _FORCE_LAWS = {AdaptiveReferenceController: (REFERENCE, len(TELEMETRY_NAMES)),
 _UNUSED = np.zeros(1)
 
 
-@kernel
+@kernel(inline='always')
 def _force_law(kind, state, p, sample, telemetry):
     """Return f_c of the force law ``kind`` for the sample; write its telemetry."""
     if kind == REFERENCE:
@@ -54,7 +54,7 @@ def _force_law(kind, state, p, sample, telemetry):
         reference_telemetry(state, telemetry)
     else:
         fc = lqg_update(state, p, sample)
-        lqg_telemetry(state, telemetry)
+        lqg_telemetry(state, p, telemetry)
     return fc
 
 
@@ -96,11 +96,12 @@ def _closed_loop(plant, settings, s, d, energy, work, ground, voltage, start, la
             row[-1] = command
         else:
             identifier_update(ident_state, ident_params, sample)
-            fc = _force_law(force_law, force_state, force_params, sample, row[:width])
-            identifier_telemetry(ident_state, row[width:-1])
-            theta, z_hat, eps, sigma_1 = identifier_estimate(ident_state)
-            command = inverse_update(out_state, out_params, fc, sample[SAMPLE_RATE], theta,
-                                     z_hat, eps, sigma_1)
+            # the force law writes row[:width], the identifier row[width:-1]
+            fc = _force_law(force_law, force_state, force_params, sample, row)
+            identifier_telemetry(ident_state, row, width)
+            theta_at, z_hat, eps, sigma_1 = identifier_estimate(ident_state)
+            command = inverse_update(out_state, out_params, fc, sample[SAMPLE_RATE],
+                                     ident_state, theta_at, z_hat, eps, sigma_1)
             row[-1] = voltage_command(out_state)
         for i in range(row.size):
             telemetry[i, j] = row[i]

@@ -132,10 +132,14 @@ class DamperEstimate:
 # Layout of the identifier's state vector: theta_s, Gamma_s (row-major), z_hat, the filtered
 # voltage, the last accepted stroke rate, the rejected and accepted sample counts, the samples
 # rejected since the last accepted one, the samples rejected by the force and the stroke-rate
-# gates, then the estimate at the last accepted sample in the order of ESTIMATE_FIELDS.
+# gates, the estimate at the last accepted sample in the order of ESTIMATE_FIELDS, then the
+# scratch of one update, which holds nothing between samples: the next theta_s and Gamma_s
+# (kept apart until the update is known finite), phi_s (then the normalised a) and Gamma a.
 (_THETA_S, _GAMMA_S, _Z_HAT, _VOLTAGE, _LAST_RATE, _REJECTED, _SAMPLES, _GAP, _FORCE_GATED,
  _RATE_GATED, _ESTIMATE) = (0, 5, 30, 31, 32, 33, 34, 35, 36, 37, 38)
-_STATE_SIZE = _ESTIMATE + len(ESTIMATE_FIELDS)
+_THETA_NEXT = _ESTIMATE + len(ESTIMATE_FIELDS)
+_GAMMA_NEXT, _PHI_S, _GAIN_PHI = _THETA_NEXT + 5, _THETA_NEXT + 30, _THETA_NEXT + 35
+_STATE_SIZE = _GAIN_PHI + 5
 (_EST_SIGMA_A, _EST_SIGMA_0, _EST_SIGMA_1, _EST_S0A0, _EST_SIGMA_B, _EST_Z_HAT, _EST_F_HAT,
  _EST_EPSILON, _EST_TRACE) = (ESTIMATE_FIELDS.index(name) for name in (
      'sigma_a', 'sigma_0', 'sigma_1', 'sigma_0_a_0', 'sigma_b', 'z_hat', 'f_hat', 'epsilon',
@@ -147,97 +151,133 @@ _STATE_SIZE = _ESTIMATE + len(ESTIMATE_FIELDS)
     0, *range(5, 26))
 
 
-@kernel(error_model='numpy')
-def _adapt(theta_s, gamma_s, phi_s, eps, rho, alpha, info, dt, trace_max):
-    """
-    Eqs. (10)-(13) over one sample, in place on theta_s and gamma_s; return trace(Gamma).
+@kernel(inline='always')
+def _gain_times_a(state):
+    """Write Gamma a (next Gamma_s, a at _PHI_S) to the state's _GAIN_PHI; return a^T Gamma a."""
+    a_ga = 0.0
+    for i in range(5):
+        ga = 0.0
+        for j in range(5):
+            ga += state[_GAMMA_NEXT + 5 * i + j] * state[_PHI_S + j]
+        state[_GAIN_PHI + i] = ga
+    for i in range(5):
+        a_ga += state[_PHI_S + i] * state[_GAIN_PHI + i]
+    return a_ga
 
-    (13) exactly in information form (a rank-one update of Gamma / alpha), then the implicit
-    step of (12) with the new gain; see the module doc. The products are numpy's (BLAS) on
-    purpose: their rounding is what the shipped bags recorded.
+
+@kernel(error_model='numpy', inline='always')
+def _adapt(state, eps, rho, alpha, info, dt, trace_max):
     """
-    norm = math.sqrt(rho + phi_s @ phi_s)                             # (10)
-    a = phi_s / norm
+    Eqs. (10)-(13) over one sample, on the state's scratch; return trace(Gamma).
+
+    Reads Gamma_s and phi_s, writes the next Gamma_s and steps the next theta_s (which holds
+    theta_s on entry). (13) exactly in information form (a rank-one update of Gamma / alpha),
+    then the implicit step of (12) with the new gain; see the module doc. The products are
+    loops summed in index order.
+    """
+    phi_phi = 0.0
+    for i in range(5):
+        phi_phi += state[_PHI_S + i] * state[_PHI_S + i]
+    norm = math.sqrt(rho + phi_phi)                                   # (10)
+    for i in range(5):
+        state[_PHI_S + i] /= norm                                     # a
     eps_n = eps / norm                                                # (11)
-    g = gamma_s / alpha
-    ga = g @ a
-    g -= np.outer(ga, ga) * (info / (1.0 + info * (a @ ga)))          # (13)
-    g = 0.5 * (g + g.T)
-    trace = np.trace(g)
+    for i in range(25):
+        state[_GAMMA_NEXT + i] = state[_GAMMA_S + i] / alpha
+    a_ga = _gain_times_a(state)
+    weight = info / (1.0 + info * a_ga)
+    for i in range(5):                                                # (13)
+        for j in range(5):
+            state[_GAMMA_NEXT + 5 * i + j] -= (state[_GAIN_PHI + i]
+                                               * state[_GAIN_PHI + j]) * weight
+    for i in range(5):
+        for j in range(i, 5):
+            symmetric = 0.5 * (state[_GAMMA_NEXT + 5 * i + j] + state[_GAMMA_NEXT + 5 * j + i])
+            state[_GAMMA_NEXT + 5 * i + j] = symmetric
+            state[_GAMMA_NEXT + 5 * j + i] = symmetric
+    trace = 0.0
+    for i in range(5):
+        trace += state[_GAMMA_NEXT + 6 * i]
     if trace > trace_max:
-        g *= trace_max / trace
-    gamma_s[:, :] = g
-    ga = g @ a
-    theta_s -= dt * ga * eps_n / (1.0 + dt * (a @ ga))                # (12)
+        shrink = trace_max / trace
+        for i in range(25):
+            state[_GAMMA_NEXT + i] *= shrink
+    a_ga = _gain_times_a(state)
+    for i in range(5):                                                # (12)
+        state[_THETA_NEXT + i] -= dt * state[_GAIN_PHI + i] * eps_n / (1.0 + dt * a_ga)
     return trace
 
 
-@kernel
-def _regressor(z, stroke_rate, voltage, known_s0a0, phi):
-    """Write phi_M of eq. (5) (or its known-s0a0 form, see the module doc) into phi."""
-    phi[0] = z
-    phi[1] = z * voltage
+@kernel(inline='always')
+def _regressor(z, stroke_rate, voltage, known_s0a0, phi, at):
+    """Write phi_M of eq. (5) (or its known-s0a0 form, see the module doc) to phi[at:at + 5]."""
+    phi[at] = z
+    phi[at + 1] = z * voltage
     if known_s0a0 > 0.0:
-        phi[2] = 0.0
-        phi[3] = stroke_rate - known_s0a0 * abs(stroke_rate) * z
+        phi[at + 2] = 0.0
+        phi[at + 3] = stroke_rate - known_s0a0 * abs(stroke_rate) * z
     else:
-        phi[2] = -abs(stroke_rate) * z
-        phi[3] = stroke_rate
-    phi[4] = stroke_rate * voltage
+        phi[at + 2] = -abs(stroke_rate) * z
+        phi[at + 3] = stroke_rate
+    phi[at + 4] = stroke_rate * voltage
 
 
 @kernel
-def _project(theta_s, p):
-    """Keep theta inside the bounds of assumptions (ii)-(iii) (module doc), in place."""
-    th = theta_s
+def _project(state, at, p):
+    """Keep theta_s = state[at:at + 5] inside the bounds of (ii)-(iii) (module doc), in place."""
     for i in range(5):
-        th[i] /= p[_SCALE + i]
-    th[0] = min(max(th[0], 0.0), p[_SIGMA_A_MAX])
-    th[1] = min(max(th[1], 0.0), p[_SIGMA_0_MAX])
-    th[4] = min(max(th[4], 0.0), p[_SIGMA_B_MAX])
+        state[at + i] /= p[_SCALE + i]
+    state[at] = min(max(state[at], 0.0), p[_SIGMA_A_MAX])
+    state[at + 1] = min(max(state[at + 1], 0.0), p[_SIGMA_0_MAX])
+    state[at + 4] = min(max(state[at + 4], 0.0), p[_SIGMA_B_MAX])
     if p[_KNOWN_S0A0] > 0.0:
-        th[2] = 0.0
-        th[3] = min(max(th[3], p[_SIGMA_1_MIN]), p[_SIGMA_1_MAX])
+        state[at + 2] = 0.0
+        state[at + 3] = min(max(state[at + 3], p[_SIGMA_1_MIN]), p[_SIGMA_1_MAX])
     else:
-        sigma_1 = min(max(th[3] - p[_SIGMA_2], p[_SIGMA_1_MIN]), p[_SIGMA_1_MAX])
-        th[3] = p[_SIGMA_2] + sigma_1
-        th[2] = min(max(th[2], p[_S0A0_MIN] * sigma_1), p[_S0A0_MAX] * sigma_1)
+        sigma_1 = min(max(state[at + 3] - p[_SIGMA_2], p[_SIGMA_1_MIN]), p[_SIGMA_1_MAX])
+        state[at + 3] = p[_SIGMA_2] + sigma_1
+        state[at + 2] = min(max(state[at + 2], p[_S0A0_MIN] * sigma_1), p[_S0A0_MAX] * sigma_1)
     for i in range(5):
-        th[i] *= p[_SCALE + i]
+        state[at + i] *= p[_SCALE + i]
 
 
 @kernel
 def _publish_estimate(state, p, f_hat, eps, trace):
     """Write the estimate (ESTIMATE_FIELDS) of the current theta_s and z_hat into the state."""
-    est = state[_ESTIMATE:]
+    est = _ESTIMATE
     for i in range(5):
-        est[i] = state[_THETA_S + i] / p[_SCALE + i]
+        state[est + i] = state[_THETA_S + i] / p[_SCALE + i]
     if p[_KNOWN_S0A0] > 0.0:
         # the adapted slot 4 holds sigma_1 (module doc)
-        est[3] += p[_SIGMA_2]
-        est[2] = p[_KNOWN_S0A0] * (est[3] - p[_SIGMA_2])
-    est[_EST_SIGMA_A] = est[0]
-    est[_EST_SIGMA_0] = est[1]
-    est[_EST_SIGMA_1] = sigma_1_hat(est[3], p[_SIGMA_2])
-    est[_EST_S0A0] = s0a0_hat(est[2], est[3], p[_SIGMA_2])
-    est[_EST_SIGMA_B] = est[4]
-    est[_EST_Z_HAT] = state[_Z_HAT]
-    est[_EST_F_HAT] = f_hat
-    est[_EST_EPSILON] = eps
-    est[_EST_TRACE] = trace
+        state[est + 3] += p[_SIGMA_2]
+        state[est + 2] = p[_KNOWN_S0A0] * (state[est + 3] - p[_SIGMA_2])
+    state[est + _EST_SIGMA_A] = state[est]
+    state[est + _EST_SIGMA_0] = state[est + 1]
+    state[est + _EST_SIGMA_1] = sigma_1_hat(state[est + 3], p[_SIGMA_2])
+    state[est + _EST_S0A0] = s0a0_hat(state[est + 2], state[est + 3], p[_SIGMA_2])
+    state[est + _EST_SIGMA_B] = state[est + 4]
+    state[est + _EST_Z_HAT] = state[_Z_HAT]
+    state[est + _EST_F_HAT] = f_hat
+    state[est + _EST_EPSILON] = eps
+    state[est + _EST_TRACE] = trace
 
 
-@kernel
+@kernel(inline='always')
 def identifier_estimate(state):
-    """Return (theta, z_hat, epsilon, sigma_1_hat) of the estimate in the state (theta a view)."""
-    est = state[_ESTIMATE:]
-    return est[:5], est[_EST_Z_HAT], est[_EST_EPSILON], est[_EST_SIGMA_1]
+    """
+    Return (at, z_hat, epsilon, sigma_1_hat) of the estimate in the state.
+
+    theta_M is ``state[at:at + 5]`` (an offset, not a view: no array per sample).
+    """
+    est = _ESTIMATE
+    return est, state[est + _EST_Z_HAT], state[est + _EST_EPSILON], state[est + _EST_SIGMA_1]
 
 
-@kernel
-def identifier_telemetry(state, out):
-    """Write the estimate (:data:`ESTIMATE_FIELDS`) into out."""
-    out[:] = state[_ESTIMATE:]
+@kernel(inline='always')
+def identifier_telemetry(state, out, at):
+    """Write the estimate (:data:`ESTIMATE_FIELDS`) to out[at:]."""
+    for i in range(len(ESTIMATE_FIELDS)):
+        out[at + i] = state[_ESTIMATE + i]
 
 
 @kernel
@@ -249,7 +289,7 @@ def _reset(state, p, theta_0, gamma_0):
     if p[_KNOWN_S0A0] > 0.0:
         theta_s[3] -= p[_SIGMA_2]
     theta_s *= p[_SCALE:_SCALE + 5]
-    _project(theta_s, p)
+    _project(state, _THETA_S, p)
     state[_GAMMA_S:_GAMMA_S + 25] = gamma_0.ravel()
     _publish_estimate(state, p, 0.0, 0.0, np.trace(gamma_0))
 
@@ -308,25 +348,26 @@ def identifier_update(state, p, sample):
         z_hat = _observer(z_hat, state[_LAST_RATE], rate, state[_ESTIMATE + _EST_S0A0],
                           held_eps, p[_OBSERVER_GAIN], p[_DT] * (1.0 + state[_GAP]))
     regressor_voltage = state[_VOLTAGE] if p[_VOLTAGE_LAG] > 0.0 else voltage
-    phi = np.empty(5)
-    _regressor(z_hat, rate, regressor_voltage, p[_KNOWN_S0A0], phi)
-    theta_s = state[_THETA_S:_THETA_S + 5].copy()
-    f_hat = np.dot(theta_s / p[_SCALE:_SCALE + 5], phi)               # f_hat = theta^T phi
+    _regressor(z_hat, rate, regressor_voltage, p[_KNOWN_S0A0], state, _PHI_S)
+    f_hat = 0.0                                                       # f_hat = theta^T phi
+    for i in range(5):
+        f_hat += state[_THETA_S + i] / p[_SCALE + i] * state[_PHI_S + i]
     if p[_KNOWN_S0A0] > 0.0:
         f_hat += p[_SIGMA_2] * rate
     eps = f_hat - force                                               # (8)
-    gamma_s = state[_GAMMA_S:_GAMMA_S + 25].reshape((5, 5)).copy()
     for i in range(5):
-        phi[i] /= p[_SCALE + i]
-    trace = _adapt(theta_s, gamma_s, phi, min(max(eps, -eps_max), eps_max), p[_RHO],
-                   p[_ALPHA], p[_INFO], p[_DT], p[_TRACE_MAX])
-    _project(theta_s, p)
+        state[_THETA_NEXT + i] = state[_THETA_S + i]
+        state[_PHI_S + i] /= p[_SCALE + i]
+    trace = _adapt(state, min(max(eps, -eps_max), eps_max), p[_RHO], p[_ALPHA], p[_INFO],
+                   p[_DT], p[_TRACE_MAX])
+    _project(state, _THETA_NEXT, p)
     if not (np.isfinite(f_hat) and np.isfinite(eps) and np.isfinite(z_hat)
-            and all_finite(theta_s) and all_finite(gamma_s)):
+            and all_finite(state, _THETA_NEXT, _THETA_NEXT + 5)
+            and all_finite(state, _GAMMA_NEXT, _GAMMA_NEXT + 25)):
         # a finite but huge sample overflowed somewhere: reject it
         return _reject(state)
-    state[_THETA_S:_THETA_S + 5] = theta_s
-    state[_GAMMA_S:_GAMMA_S + 25] = gamma_s.ravel()
+    for i in range(30):
+        state[_THETA_S + i] = state[_THETA_NEXT + i]          # theta_s and Gamma_s
     state[_Z_HAT] = z_hat
     _publish_estimate(state, p, f_hat, eps, trace)
     state[_LAST_RATE] = rate
@@ -434,7 +475,7 @@ class AdaptiveIdentifier:
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
         identifier_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3))
-        identifier_telemetry(self._state, np.empty(len(ESTIMATE_FIELDS)))
+        identifier_telemetry(self._state, np.empty(len(ESTIMATE_FIELDS)), 0)
         self.estimate.physical()
 
     def reset(self):
@@ -491,7 +532,7 @@ class AdaptiveIdentifier:
         """phi_M of eq. (5) (or its known-s0a0 form, see the module doc)."""
         phi = np.empty(5)
         _regressor(float(z), float(stroke_rate), float(voltage), self._params[_KNOWN_S0A0],
-                   phi)
+                   phi, 0)
         return phi
 
     def update(self, measurement):
@@ -509,5 +550,5 @@ class AdaptiveIdentifier:
     def telemetry(self):
         """Return the current estimate as named floats (:data:`ESTIMATE_FIELDS`)."""
         out = np.empty(len(ESTIMATE_FIELDS))
-        identifier_telemetry(self._state, out)
+        identifier_telemetry(self._state, out, 0)
         return dict(zip(ESTIMATE_FIELDS, out.tolist()))

@@ -31,20 +31,21 @@ _V_MAX, _DELTA, _OBSERVER_GAIN = range(3)
 
 
 @kernel(error_model='numpy')
-def inverse_update(state, p, force_command, rate, theta, z_hat, eps, sigma_1):
+def inverse_update(state, p, force_command, rate, theta, at, z_hat, eps, sigma_1):
     """
     Eq. (14): return v in [0, v_max] for f_c given x' and the estimate (theta, z_hat, eps).
 
-    In place on the state; a non-finite input, or one whose v_c overflows, is rejected
-    (counted) and the last voltage returned.
+    theta_M is ``theta[at:at + 5]`` (an offset, so the compiled loop passes the identifier's
+    state, no view). In place on the state; a non-finite input, or one whose v_c overflows,
+    is rejected (counted) and the last voltage returned.
     """
     if not (np.isfinite(force_command) and np.isfinite(rate) and np.isfinite(z_hat)
-            and np.isfinite(eps) and all_finite(theta)):
+            and np.isfinite(eps) and all_finite(theta, at, at + 5)):
         state[_REJECTED] += 1.0
         return state[_VOLTAGE]
-    beta = theta[1] * z_hat + theta[4] * rate
+    beta = theta[at + 1] * z_hat + theta[at + 4] * rate
     d_beta = beta if abs(beta) > p[_DELTA] else p[_DELTA]
-    passive = (theta[0] * z_hat - theta[2] * abs(rate) * z_hat + theta[3] * rate
+    passive = (theta[at] * z_hat - theta[at + 2] * abs(rate) * z_hat + theta[at + 3] * rate
                - sigma_1 * p[_OBSERVER_GAIN] * eps)
     v_c = (force_command - passive) / d_beta
     if not np.isfinite(v_c):
@@ -82,7 +83,8 @@ class InverseVoltageController:
         self._state = np.zeros(3)
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
-        inverse_update(self._state.copy(), self._params, 0.0, 0.0, np.zeros(5), 0.0, 0.0, 0.0)
+        inverse_update(self._state.copy(), self._params, 0.0, 0.0, np.zeros(5), 0, 0.0, 0.0,
+                       0.0)
         voltage_command(self._state)
         sigma_1_hat(0.0, 0.0)                   # estimate.sigma_1 of the first update
 
@@ -103,5 +105,5 @@ class InverseVoltageController:
         """Return v in [0, v_max] for f_c given the sample and the identifier's estimate."""
         return float(inverse_update(
             self._state, self._params, float(force_command), float(measurement.stroke_rate),
-            np.ascontiguousarray(estimate.theta, dtype=float), float(estimate.z_hat),
+            np.ascontiguousarray(estimate.theta, dtype=float), 0, float(estimate.z_hat),
             float(estimate.epsilon), estimate.sigma_1))

@@ -63,7 +63,7 @@ import numpy as np
 import scipy.linalg
 
 from mr_adaptive_control.core import validation as check
-from mr_adaptive_control.core.jit import kernel, state_slice, state_value
+from mr_adaptive_control.core.jit import kernel, state_value
 from mr_adaptive_control.core.signals import (all_finite, Controller, finite_sample, sample_floors,
                                               SAMPLE_FORCE, SAMPLE_GROUND, SAMPLE_X)
 from mr_adaptive_control.core.structure import ShearBuilding
@@ -134,33 +134,66 @@ def _floor_noise_input(structure, dt):
 
 
 # Layout of the LQG law's state vector: f_c, rejected count, the last accepted x''_g and f,
-# whether a sample was accepted since reset, samples rejected since then, then s_hat.
+# whether a sample was accepted since reset, samples rejected since then, then s_hat (N
+# entries) and the scratch of one update, which holds nothing between samples: two N-blocks
+# the prediction and the correction alternate between (s_hat stays untouched until the
+# update is known finite) and the M innovations.
 _FORCE_COMMAND, _REJECTED, _LAST_GROUND, _LAST_FORCE, _STARTED, _MISSED, _ESTIMATE = range(7)
 #: Names of :func:`lqg_telemetry`'s values, in order.
 LQG_TELEMETRY_NAMES = ('force_command', 'estimated_x1', 'estimated_xd1')
 
 
-@kernel
-def _matrices(p):
+def _state_size(size, outputs):
+    """Return the length of the state vector of a law of N = ``size`` states, M outputs."""
+    return _ESTIMATE + 3 * size + outputs
+
+
+@kernel(inline='always')
+def _layout(p):
     """
-    Return views (Ad, bf, g0, g1, outputs, L, K) of the parameter vector.
+    Return the offsets (N, M, Ad, bf, g0, g1, outputs, L^T, K) into the parameter vector.
 
     Its layout: the state size N = 2 n and the output size M, then Ad (N x N), bf, g0, g1,
     the indices in [x; x'] of the M measured outputs (Cy's ones), L^T (M x N) and K,
-    row-major. L is kept transposed because that is how the design computes it: the BLAS
-    products then round as they always did (the shipped bags hold their results).
+    row-major (L^T is how the design computes L).
     """
     size, outputs = int(p[0]), int(p[1])
-    at = 2
-    ad = p[at:at + size * size].reshape((size, size))
-    at += size * size
-    bf, g0, g1 = p[at:at + size], p[at + size:at + 2 * size], p[at + 2 * size:at + 3 * size]
-    at += 3 * size
-    measured = p[at:at + outputs]
-    at += outputs
-    kalman = p[at:at + size * outputs].reshape((outputs, size)).T
-    at += size * outputs
-    return ad, bf, g0, g1, measured, kalman, p[at:at + size]
+    ad = 2
+    bf = ad + size * size
+    g0 = bf + size
+    g1 = g0 + size
+    measured = g1 + size
+    kalman_t = measured + outputs
+    gain = kalman_t + size * outputs
+    return size, outputs, ad, bf, g0, g1, measured, kalman_t, gain
+
+
+@kernel(inline='always')
+def _other_block(at, size):
+    """Return the scratch block of the state to write to while reading the one at ``at``."""
+    first = _ESTIMATE + size
+    return first + size if at == first else first
+
+
+@kernel(inline='always')
+def _predict(state, p, source, target, force, ground_before, ground, held):
+    """
+    Write the prediction of s = state[source:] to state[target:].
+
+    Ad s + bf f + g0 ag_k-1 + g1 ag_k, or with ``held`` Ad s + bf f + (g0 + g1) ag_k-1 (the
+    sum first, as the input held across a rejected sample is one value).
+    """
+    size, _, ad, bf, g0, g1, _, _, _ = _layout(p)
+    for i in range(size):
+        ad_s = 0.0
+        for j in range(size):
+            ad_s += p[ad + size * i + j] * state[source + j]
+        value = ad_s + p[bf + i] * force
+        if held:
+            value += (p[g0 + i] + p[g1 + i]) * ground_before
+        else:
+            value = value + p[g0 + i] * ground_before + p[g1 + i] * ground
+        state[target + i] = value
 
 
 @kernel(error_model='numpy')
@@ -171,38 +204,51 @@ def lqg_update(state, p, sample):
     Predict s_k|k-1 = Ad s_k-1 + bf f_k + g0 ag_k-1 + g1 ag_k (across rejected samples the
     last accepted inputs are held), correct with L, see the module doc; the first sample
     after reset corrects the zero prior only. A non-finite sample, or one whose update
-    overflows, is rejected (counted) and f_c held, the estimate untouched.
+    overflows, is rejected (counted) and f_c held, the estimate untouched. The matrix
+    products are loops summed in index order, on the state's scratch.
     """
     if not finite_sample(sample):
         state[_REJECTED] += 1.0
         if state[_STARTED] > 0.0:
             state[_MISSED] += 1.0
         return state[_FORCE_COMMAND]
-    ad, bf, g0, g1, outputs, kalman, gain = _matrices(p)
+    size, outputs, _, _, _, _, measured, kalman_t, gain = _layout(p)
     ground = sample[SAMPLE_GROUND]
     force = sample[SAMPLE_FORCE]
-    prior = state[_ESTIMATE:].copy()
+    prior = _ESTIMATE
     if state[_STARTED] > 0.0:
         last_force, last_ground = state[_LAST_FORCE], state[_LAST_GROUND]
         for _ in range(int(state[_MISSED])):
-            prior = ad @ prior + bf * last_force + (g0 + g1) * last_ground
-        prior = ad @ prior + bf * force + g0 * last_ground + g1 * ground
+            target = _other_block(prior, size)
+            _predict(state, p, prior, target, last_force, last_ground, last_ground, True)
+            prior = target
+        target = _other_block(prior, size)
+        _predict(state, p, prior, target, force, last_ground, ground, False)
+        prior = target
     # y - Cy s: Cy picks entries of [x; x'] (which the sample holds in a row), exactly as a
     # product with its zeros and ones does
-    states = sample[SAMPLE_X:SAMPLE_X + 2 * sample_floors(sample)]
-    if states.size != prior.size:
+    if 2 * sample_floors(sample) != size:
         raise ValueError('the sample and the nominal structure differ in floors')
-    innovation = np.empty(outputs.size)
-    for i in range(outputs.size):
-        j = int(outputs[i])
-        innovation[i] = states[j] - prior[j]
-    estimate = prior + kalman @ innovation
-    force_command = -np.dot(gain, estimate)
-    if not (np.isfinite(force_command) and all_finite(estimate)):
+    innovation = _ESTIMATE + 3 * size
+    for i in range(outputs):
+        j = int(p[measured + i])
+        state[innovation + i] = sample[SAMPLE_X + j] - state[prior + j]
+    estimate = _other_block(prior, size)
+    force_command = 0.0
+    for i in range(size):
+        correction = 0.0
+        for k in range(outputs):
+            correction += p[kalman_t + size * k + i] * state[innovation + k]
+        value = state[prior + i] + correction
+        state[estimate + i] = value
+        force_command += p[gain + i] * value
+    force_command = -force_command
+    if not (np.isfinite(force_command) and all_finite(state, estimate, estimate + size)):
         # finite but huge inputs overflowed: reject like a non-finite sample
         state[_REJECTED] += 1.0
         return state[_FORCE_COMMAND]
-    state[_ESTIMATE:] = estimate
+    for i in range(size):
+        state[_ESTIMATE + i] = state[estimate + i]
     state[_LAST_GROUND] = ground
     state[_LAST_FORCE] = force
     state[_STARTED] = 1.0
@@ -211,12 +257,12 @@ def lqg_update(state, p, sample):
     return force_command
 
 
-@kernel
-def lqg_telemetry(state, out):
+@kernel(inline='always')
+def lqg_telemetry(state, p, out):
     """Write f_c and the estimated floor-1 x and x' (:data:`LQG_TELEMETRY_NAMES`) into out."""
     out[0] = state[_FORCE_COMMAND]
     out[1] = state[_ESTIMATE]
-    out[2] = state[_ESTIMATE + (state.size - _ESTIMATE) // 2]
+    out[2] = state[_ESTIMATE + int(p[0]) // 2]
 
 
 @kernel
@@ -292,18 +338,20 @@ class LQGForceCommand:
         self._params = np.concatenate((
             (2 * n, 2 * m), ad.ravel(), bd[:, 0], g0, g1, index,
             self.kalman_gain.T.ravel(), self.gain))
-        self._state = np.zeros(_ESTIMATE + 2 * n)
+        self._state = np.zeros(_state_size(2 * n, 2 * m))
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
         lqg_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3 * n))
-        lqg_telemetry(self._state, np.empty(len(LQG_TELEMETRY_NAMES)))
+        lqg_telemetry(self._state, self._params, np.empty(len(LQG_TELEMETRY_NAMES)))
 
     def reset(self):
         """Return to the zero prior estimate, zero command and no rejected samples."""
         self._state[:] = 0.0
 
-    estimate = state_slice(
-        _ESTIMATE, None, "Return the current state estimate s_hat = [x; x'] (a copy).")
+    @property
+    def estimate(self):
+        """Return the current state estimate s_hat = [x; x'] (a copy)."""
+        return self._state[_ESTIMATE:_ESTIMATE + 2 * self.structure.n].copy()
 
     _estimate = estimate                    # the name of the attribute it replaces
 
@@ -329,7 +377,7 @@ class LQGForceCommand:
     def telemetry(self):
         """Command force (N) and estimated floor-1 displacement (m) and velocity (m/s)."""
         out = np.empty(len(LQG_TELEMETRY_NAMES))
-        lqg_telemetry(self._state, out)
+        lqg_telemetry(self._state, self._params, out)
         return dict(zip(LQG_TELEMETRY_NAMES, out.tolist()))
 
 

@@ -62,10 +62,12 @@ def structure_theta(structure):
     return np.array([k[0] + k2, -k2, c[0] + c2, -c2, m[0]])
 
 
-# Layout of the controller's state vector and of its parameter vector (0 stands for an
-# option that is off).
-_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED = 0, 5, 6, 7, 8, 9, 14
-_STATE_SIZE = 15
+# Layout of the controller's state vector, whose last entries are the scratch of one update
+# (the next theta_S_hat and phi_S, kept apart until the update is known finite; they hold
+# nothing between samples), and of its parameter vector (0 stands for an option that is off).
+(_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED, _THETA_NEXT, _PHI_NEXT) = (
+    0, 5, 6, 7, 8, 9, 14, 15, 20)
+_STATE_SIZE = 25
 (_OMEGA, _ZETA, _KAPPA, _GAIN, _DT, _LEAKAGE, _PRIOR, _LOW, _HIGH, _M1_NOMINAL, _FORCE_LIMIT,
  _Q_DECAY, _Q_INPUT, _E_DECAY, _E_INPUT) = (
     0, 1, 2, 3, 28, 29, 30, 35, 40, 45, 46, 47, 48, 49, 50)
@@ -73,13 +75,22 @@ _STATE_SIZE = 15
 TELEMETRY_NAMES = ('xi_1', 'force_command', *THETA_S_NAMES)
 
 
-@kernel
-def _adapt(theta, gain, phi, error, dt, leakage, prior, low, high):
-    """Return theta_S_hat after (23) with leakage over one sample, projected on the box."""
-    out = theta - dt * (gain @ phi * error + leakage * (theta - prior))     # (23)
-    for i in range(out.size):
-        out[i] = min(max(out[i], low[i]), high[i])
-    return out
+@kernel(inline='always')
+def _adapt(state, p, error):
+    """
+    (23) with leakage over one sample, projected on the box: the next theta_S_hat.
+
+    Reads theta_S_hat and the next phi_S from the state, writes the next theta_S_hat
+    (P phi_S a loop summed in index order).
+    """
+    dt, leakage = p[_DT], p[_LEAKAGE]
+    for i in range(5):
+        gain_phi = 0.0
+        for j in range(5):
+            gain_phi += p[_GAIN + 5 * i + j] * state[_PHI_NEXT + j]
+        theta = state[_THETA + i]
+        value = theta - dt * (gain_phi * error + leakage * (theta - p[_PRIOR + i]))   # (23)
+        state[_THETA_NEXT + i] = min(max(value, p[_LOW + i]), p[_HIGH + i])
 
 
 @kernel(error_model='numpy')
@@ -89,7 +100,7 @@ def reference_update(state, p, sample):
 
     Eqs. (18), (26), (23) with the augmented error, leakage, projection and force limit of the
     module doc. A non-finite sample, or one whose update overflows, is rejected (counted) and
-    the last f_c returned, the state untouched.
+    the last f_c returned, the state untouched (but for the scratch).
     """
     if not finite_sample(sample):
         state[_REJECTED] += 1.0
@@ -106,35 +117,41 @@ def reference_update(state, p, sample):
         deficiency_error = (p[_E_DECAY] * deficiency_error
                             - p[_E_INPUT] * (sample[SAMPLE_FORCE] - state[_FORCE_COMMAND]))
     xi = v1 + q                                                       # (18)
-    phi = np.array([x1, x2, v1, v2, -w2 * x1 + a * q])
-    theta = state[_THETA:_THETA + 5]
-    # BLAS products here and in _adapt, which round as the shipped bags recorded
-    fc = p[_KAPPA] * xi - np.dot(phi, theta)                          # (26)
+    phi = _PHI_NEXT
+    state[phi] = x1
+    state[phi + 1] = x2
+    state[phi + 2] = v1
+    state[phi + 3] = v2
+    state[phi + 4] = -w2 * x1 + a * q
+    phi_theta = 0.0
+    for i in range(5):
+        phi_theta += state[phi + i] * state[_THETA + i]
+    fc = p[_KAPPA] * xi - phi_theta                                   # (26)
     if p[_FORCE_LIMIT] > 0.0:
         fc = min(max(fc, -p[_FORCE_LIMIT]), p[_FORCE_LIMIT])
-    theta = _adapt(theta, p[_GAIN:_GAIN + 25].reshape((5, 5)), phi, xi - deficiency_error,
-                   p[_DT], p[_LEAKAGE], p[_PRIOR:_PRIOR + 5], p[_LOW:_LOW + 5],
-                   p[_HIGH:_HIGH + 5])
+    _adapt(state, p, xi - deficiency_error)
     q = p[_Q_DECAY] * q + p[_Q_INPUT] * (w2 * x1 + sample[SAMPLE_GROUND])
     if not (np.isfinite(fc) and np.isfinite(q) and np.isfinite(deficiency_error)
-            and all_finite(theta)):
+            and all_finite(state, _THETA_NEXT, _THETA_NEXT + 5)):
         state[_REJECTED] += 1.0
         return state[_FORCE_COMMAND]
-    state[_THETA:_THETA + 5] = theta
+    for i in range(5):
+        state[_THETA + i] = state[_THETA_NEXT + i]
+        state[_PHI + i] = state[phi + i]
     state[_Q] = q
     state[_DEFICIENCY] = deficiency_error
     state[_XI] = xi
     state[_FORCE_COMMAND] = fc
-    state[_PHI:_PHI + 5] = phi
     return fc
 
 
-@kernel
+@kernel(inline='always')
 def reference_telemetry(state, out):
-    """Write xi_1, f_c and theta_S_hat (:data:`TELEMETRY_NAMES`) into out."""
+    """Write xi_1, f_c and theta_S_hat (:data:`TELEMETRY_NAMES`) to out[:7]."""
     out[0] = state[_XI]
     out[1] = state[_FORCE_COMMAND]
-    out[2:7] = state[_THETA:_THETA + 5]
+    for i in range(5):
+        out[2 + i] = state[_THETA + i]
 
 
 class AdaptiveReferenceController:

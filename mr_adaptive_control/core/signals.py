@@ -29,7 +29,7 @@ def sample_floors(sample):
     return (sample.size - SAMPLE_X) // 3
 
 
-@kernel
+@kernel(inline='always')
 def finite_sample(sample):
     """
     Return whether every value of a sample vector is finite.
@@ -38,16 +38,16 @@ def finite_sample(sample):
     values near 1e308 whose sum overflows, which no sensor reports).
     """
     total = 0.0
-    for value in sample:
-        total += value
+    for i in range(sample.size):
+        total += sample[i]
     return np.isfinite(total)
 
 
-@kernel
-def all_finite(values):
-    """Return whether every entry of the array ``values`` is finite (a test per value)."""
-    for value in values.flat:
-        if not np.isfinite(value):
+@kernel(inline='always')
+def all_finite(values, start, stop):
+    """Return whether every entry of ``values[start:stop]`` is finite (a test per value)."""
+    for i in range(start, stop):
+        if not np.isfinite(values[i]):
             return False
     return True
 
