@@ -59,24 +59,23 @@ def _force_law(kind, state, p, sample, telemetry):
 
 
 @kernel
-def _closed_loop(plant, settings, s, d, energy, work, ground, voltage, start, law, force_law,
-                 constant, identifier, force_state, force_params, out_state, out_params, x, xd,
-                 abs_acc, scalars, applied, telemetry):
+def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage, start, law,
+                 force_law, constant, identifier, force_state, force_params, out_state,
+                 out_params, x, xd, abs_acc, scalars, applied, telemetry):
     """
     Run ``applied.size`` samples from sample ``start``, in place on the states.
 
-    The plant: its constant arrays ``plant``, ``settings`` (dt, substeps, control_start,
-    fail-safe voltage, v_max), its state s, d, energy and step scratch ``work``, and
-    ``voltage``, the one applied before the first sample. The controller: ``law`` (with
+    The plant: its damper's model id, its model vector (see :mod:`plant`), ``settings`` (dt,
+    substeps, control_start, fail-safe voltage, v_max), its state s, d, energy and step
+    scratch ``work``, and ``voltage``, the one applied before the first sample. The controller: ``law`` (with
     ``constant`` its voltage or v_max), ``force_law``, and the (state, parameters) vectors of
     the identifier, the force law and the voltage law. Row j of x, xd, abs_acc, scalars
     (x''_g, f, stroke, stroke rate) and applied, and column j of telemetry, receive sample
     start + j. Return (last applied voltage, rejected voltages).
     """
-    model_id, a, bf, bg, c, mass, gamma, params, acc_state, acc_force = plant
     dt, substeps, control_start, fail_safe, v_max = settings
     ident_state, ident_params = identifier
-    n = gamma.size
+    n = s.size // 2
     sample = np.empty(SAMPLE_X + 3 * n)
     row = np.empty(telemetry.shape[0])
     # the inverse loop's telemetry: the force law's, the identifier's, then v_c
@@ -85,8 +84,7 @@ def _closed_loop(plant, settings, s, d, energy, work, ground, voltage, start, la
     for j in range(applied.size):
         k = start + j
         ag = ground_sample(ground, k)
-        _measure(model_id, params, acc_state, acc_force, gamma, s, d, voltage, k * dt, ag,
-                 sample, work)
+        _measure(model_id, model, s, d, voltage, k * dt, ag, sample, work)
         if law == CONSTANT:
             command = constant
         elif law == CLIPPED:
@@ -113,9 +111,8 @@ def _closed_loop(plant, settings, s, d, energy, work, ground, voltage, start, la
         scalars[j, 1] = sample[SAMPLE_FORCE]
         scalars[j, 2] = sample[SAMPLE_STROKE]
         scalars[j, 3] = sample[SAMPLE_RATE]
-        voltage, bad = _step(model_id, a, bf, bg, c, mass, gamma, params, s, d, energy, work,
-                             dt, substeps, control_start, fail_safe, v_max, k, command, ag,
-                             ground_sample(ground, k + 1))
+        voltage, bad = _step(model_id, model, s, d, energy, work, dt, substeps, control_start,
+                             fail_safe, v_max, k, command, ag, ground_sample(ground, k + 1))
         rejected += bad
         applied[j] = voltage
     return voltage, rejected
@@ -164,7 +161,6 @@ def loop_for(plant, controller):
     names = list(controller.telemetry())
     if len(names) != width:
         return None
-    model = (*plant._kernel_model(), plant._acc_state, plant._acc_force)
     settings = (plant.dt, plant.substeps, plant.control_start, plant.fail_safe_voltage,
                 plant.damper.v_max)
 
@@ -175,10 +171,10 @@ def loop_for(plant, controller):
         telemetry = np.empty((width, steps))
         start = plant.k
         applied, rejected = _closed_loop(
-            model, settings, plant.state, plant.damper_state, plant.energy, plant._work,
-            plant._ground_samples, plant.voltage, start, law, force_law, float(constant),
-            identifier, force_state, force_params, out[0], out[1], x, xd, abs_acc, scalars,
-            voltage, telemetry)
+            plant.damper.model_id, plant._model, settings, plant.state, plant.damper_state,
+            plant.energy, plant._work, plant._ground_samples, plant.voltage, start, law,
+            force_law, float(constant), identifier, force_state, force_params, out[0], out[1],
+            x, xd, abs_acc, scalars, voltage, telemetry)
         plant.voltage = float(applied)
         plant.rejected_voltages += int(rejected)
         plant.k += steps

@@ -4,14 +4,14 @@ MR damper models for the simulated plant.
 Each model is a small class holding its parameters as a float64 vector ``params`` and an
 internal state vector, and a numba-compiled right-hand side of the common signature::
 
-    force = rhs(state, at, stroke, stroke_rate, voltage, params, dstate_out, dat)
+    force = rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate_out, dat)
 
 (reached through :func:`damper_rhs_at` with the class's ``model_id``, or :func:`damper_rhs`
-for whole vectors), which reads the state from ``state[at:]``, writes d(state)/dt into
-``dstate_out[dat:]`` and returns the damper force (N) for the given
-state, damper displacement ``stroke`` (m), velocity ``stroke_rate`` (m/s) and commanded voltage
-(V). The plant integrates structure and damper together through it, so every model plugs
-into the same integrator. A positive force opposes a positive stroke rate.
+for whole vectors), which reads the state from ``state[at:]`` and the parameters from
+``params[pat:]``, writes d(state)/dt into ``dstate_out[dat:]`` and returns the damper force
+(N) for the given state, damper displacement ``stroke`` (m), velocity ``stroke_rate`` (m/s)
+and commanded voltage (V). The plant integrates structure and damper together through it, so
+every model plugs into the same integrator. A positive force opposes a positive stroke rate.
 
 Models: :class:`NoDamper` (``none``), the paper's model :class:`PaperDamper` (``seed``),
 the Bouc-Wen damper of Dyke et al. 1996 :class:`BoucWenDamper` (``bouc-wen``) and the
@@ -33,19 +33,20 @@ NO_DAMPER_ID, PAPER_ID, BOUC_WEN_ID, SPENCER_ID = 0, 1, 2, 3
 
 
 @kernel(inline='always')
-def _no_damper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
+def _no_damper_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat):
     dstate[dat] = 0.0
     return 0.0
 
 
 @kernel(inline='always')
-def _paper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
-    # params: sigma_a, sigma_0, sigma_1, sigma_2, sigma_b, a_0
+def _paper_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat):
+    sigma_a, sigma_0, sigma_1 = params[pat], params[pat + 1], params[pat + 2]
+    sigma_2, sigma_b, a_0 = params[pat + 3], params[pat + 4], params[pat + 5]
     z = state[at]
-    zdot = stroke_rate - params[1] * params[5] * abs(stroke_rate) * z      # eq. (2)
+    zdot = stroke_rate - sigma_0 * a_0 * abs(stroke_rate) * z          # eq. (2)
     dstate[dat] = zdot
-    return (params[0] * z + params[1] * z * voltage + params[2] * zdot    # eq. (1)
-            + params[3] * stroke_rate + params[4] * stroke_rate * voltage)
+    return (sigma_a * z + sigma_0 * z * voltage + sigma_1 * zdot       # eq. (1)
+            + sigma_2 * stroke_rate + sigma_b * stroke_rate * voltage)
 
 
 class DamperModel:
@@ -171,53 +172,58 @@ def _filtered_voltage(u, voltage, eta, filtered, dstate, dat):
 
 
 @kernel(inline='always')
-def _bouc_wen_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
+def _bouc_wen_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat):
     # params: c0a, c0b, alpha_a, alpha_b, gamma, beta, A, n, eta, filtered; state: z, u
-    u = _filtered_voltage(state[at + 1], voltage, params[8], params[9], dstate, dat + 1)
-    dstate[dat] = _hysteretic_rate(state[at], stroke_rate, params[4], params[5], params[6],
-                                   params[7])
-    return (params[0] + params[1] * u) * stroke_rate + (params[2] + params[3] * u) * state[at]
+    u = _filtered_voltage(state[at + 1], voltage, params[pat + 8], params[pat + 9], dstate,
+                          dat + 1)
+    dstate[dat] = _hysteretic_rate(state[at], stroke_rate, params[pat + 4], params[pat + 5],
+                                   params[pat + 6], params[pat + 7])
+    return ((params[pat] + params[pat + 1] * u) * stroke_rate
+            + (params[pat + 2] + params[pat + 3] * u) * state[at])
 
 
 @kernel(inline='always')
-def _spencer_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat):
+def _spencer_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat):
     # params: c0a, c0b, k0, c1a, c1b, k1, x0 (0 without preload), alpha_a, alpha_b, gamma,
     # beta, A, n, eta, filtered; state: y, z, u
-    u = _filtered_voltage(state[at + 2], voltage, params[13], params[14], dstate, dat + 2)
-    c0 = params[0] + params[1] * u
-    c1 = params[3] + params[4] * u
-    alpha = params[7] + params[8] * u
+    u = _filtered_voltage(state[at + 2], voltage, params[pat + 13], params[pat + 14], dstate,
+                          dat + 2)
+    c0 = params[pat] + params[pat + 1] * u
+    c1 = params[pat + 3] + params[pat + 4] * u
+    alpha = params[pat + 7] + params[pat + 8] * u
     z = state[at + 1]
-    ydot = (alpha * z + c0 * stroke_rate + params[2] * (stroke - state[at])) / (c0 + c1)
+    ydot = (alpha * z + c0 * stroke_rate + params[pat + 2] * (stroke - state[at])) / (c0 + c1)
     dstate[dat] = ydot
-    dstate[dat + 1] = _hysteretic_rate(z, stroke_rate - ydot, params[9], params[10],
-                                       params[11], params[12])
-    return c1 * ydot + params[5] * (stroke - params[6])
+    dstate[dat + 1] = _hysteretic_rate(z, stroke_rate - ydot, params[pat + 9],
+                                       params[pat + 10], params[pat + 11], params[pat + 12])
+    return c1 * ydot + params[pat + 5] * (stroke - params[pat + 6])
 
 
 @kernel(inline='always')
-def damper_rhs_at(model_id, state, at, stroke, stroke_rate, voltage, params, dstate, dat):
+def damper_rhs_at(model_id, state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat):
     """
     Dispatch to the right-hand side of model ``model_id`` (the class attribute).
 
-    The model's state is ``state[at:]`` and its derivative goes to ``dstate[dat:]``: offsets
-    into flat vectors rather than views, so the plant's integrator makes no array per stage.
+    The model's state is ``state[at:]``, its parameters ``params[pat:]``, and its derivative
+    goes to ``dstate[dat:]``: offsets into flat vectors rather than views, so the plant's
+    integrator makes no array per stage.
     One compiled entry point with the models' functions as globals (not as first-class
     function arguments) is what lets numba cache the plant's integrator between processes.
     """
     if model_id == PAPER_ID:
-        return _paper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
+        return _paper_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat)
     if model_id == BOUC_WEN_ID:
-        return _bouc_wen_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
+        return _bouc_wen_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat)
     if model_id == SPENCER_ID:
-        return _spencer_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
-    return _no_damper_rhs(state, at, stroke, stroke_rate, voltage, params, dstate, dat)
+        return _spencer_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat)
+    return _no_damper_rhs(state, at, stroke, stroke_rate, voltage, params, pat, dstate, dat)
 
 
 @kernel
 def damper_rhs(model_id, state, stroke, stroke_rate, voltage, params, dstate):
     """:func:`damper_rhs_at` of a whole state vector: d(state)/dt into ``dstate``."""
-    return damper_rhs_at(model_id, state, 0, stroke, stroke_rate, voltage, params, dstate, 0)
+    return damper_rhs_at(model_id, state, 0, stroke, stroke_rate, voltage, params, 0, dstate,
+                         0)
 
 
 def _bouc_wen_shape(gamma, beta, a, n):
@@ -424,7 +430,8 @@ def _drive_stroke(model_id, params, state, amplitude, omega, voltages, dt, subst
                                 state[j] + frac * h * k[(stage - 1) * q + j])
                 t = t0 + frac * h
                 damper_rhs_at(model_id, trial, 0, amplitude * math.sin(omega * t),
-                              amplitude * omega * math.cos(omega * t), v, params, k, stage * q)
+                              amplitude * omega * math.cos(omega * t), v, params, 0, k,
+                              stage * q)
             for j in range(q):
                 state[j] += h / 6.0 * (k[j] + 2.0 * k[q + j] + 2.0 * k[2 * q + j] + k[3 * q + j])
         t = (i + 1) * dt

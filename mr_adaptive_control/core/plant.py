@@ -22,45 +22,62 @@ from mr_adaptive_control.core.structure import ShearBuilding
 
 
 @kernel(inline='always')
-def _stroke(gamma, s, at):
+def _layout(model):
+    """
+    Return the offsets (n, A, bf, bg, C, masses, gamma, damper parameters) into ``model``.
+
+    The plant's model vector: n, then A (2n x 2n, row-major), bf and bg (2n each) of the state
+    equation s' = A s + bf f + bg x''_g, C (n x n, row-major), the masses and gamma (n each)
+    and the damper's parameters: one vector, so each kernel call passes one array for all.
+    """
+    n = int(model[0])
+    a = 1
+    bf = a + 4 * n * n
+    bg = bf + 2 * n
+    c = bg + 2 * n
+    mass = c + n * n
+    gamma = mass + n
+    return n, a, bf, bg, c, mass, gamma, gamma + n
+
+
+@kernel(inline='always')
+def _stroke(model, s, at):
     """Return the stroke -gamma^T x and stroke rate -gamma^T x' of the state s[at:at + 2 n]."""
-    n = gamma.size
+    n, _, _, _, _, _, gamma, _ = _layout(model)
     stroke = 0.0
     rate = 0.0
     for i in range(n):
-        stroke -= gamma[i] * s[at + i]
-        rate -= gamma[i] * s[at + n + i]
+        stroke -= model[gamma + i] * s[at + i]
+        rate -= model[gamma + i] * s[at + n + i]
     return stroke, rate
 
 
 @kernel(inline='always')
-def _derivative(model_id, a, bf, bg, c, gamma, work, trial, out, voltage, ag, params):
+def _derivative(model_id, model, work, trial, out, voltage, ag):
     """
     Write d/dt of the (s, d) at ``work[trial:]`` to ``work[out:]``; return the powers.
 
-    The powers: the damper's and the structural damping's. s has a.shape[0] entries, d
-    follows it.
+    The powers: the damper's and the structural damping's. s has 2 n entries, d follows it.
     """
-    n = gamma.size
-    m = a.shape[0]
-    stroke, rate = _stroke(gamma, work, trial)
-    force = damper_rhs_at(model_id, work, trial + m, stroke, rate, voltage, params, work,
+    n, a, bf, bg, c, _, _, params = _layout(model)
+    m = 2 * n
+    stroke, rate = _stroke(model, work, trial)
+    force = damper_rhs_at(model_id, work, trial + m, stroke, rate, voltage, model, params, work,
                           out + m)
     for i in range(m):
-        acc = bf[i] * force + bg[i] * ag
+        acc = model[bf + i] * force + model[bg + i] * ag
         for j in range(m):
-            acc += a[i, j] * work[trial + j]
+            acc += model[a + m * i + j] * work[trial + j]
         work[out + i] = acc
     structural = 0.0
     for i in range(n):
         for j in range(n):
-            structural += work[trial + n + i] * c[i, j] * work[trial + n + j]
+            structural += work[trial + n + i] * model[c + n * i + j] * work[trial + n + j]
     return force * rate, structural
 
 
 @kernel(inline='always')
-def _advance(model_id, a, bf, bg, c, mass, gamma, s, d, voltage, ag0, ag1, dt, substeps, params,
-             energy, work):
+def _advance(model_id, model, s, d, voltage, ag0, ag1, dt, substeps, energy, work):
     """
     RK4 over one sample; s (structure) and d (damper) are updated in place.
 
@@ -73,7 +90,7 @@ def _advance(model_id, a, bf, bg, c, mass, gamma, s, d, voltage, ag0, ag1, dt, s
     h = dt / substeps
     m = s.size
     q = d.size
-    n = gamma.size
+    n, _, _, _, _, mass, _, _ = _layout(model)
     width = m + q
     trial = 4 * width
     weights = (1.0, 2.0, 2.0, 1.0)
@@ -89,10 +106,10 @@ def _advance(model_id, a, bf, bg, c, mass, gamma, s, d, voltage, ag0, ag1, dt, s
                                        d[i] + frac * h * work[last + m + i])
             ag = ag0 + (ag1 - ag0) * (step + frac) / substeps
             damper_power, structural_power = _derivative(
-                model_id, a, bf, bg, c, gamma, work, trial, stage * width, voltage, ag, params)
+                model_id, model, work, trial, stage * width, voltage, ag)
             ground_power = 0.0
             for i in range(n):
-                ground_power -= mass[i] * ag * work[trial + n + i]
+                ground_power -= model[mass + i] * ag * work[trial + n + i]
             w = weights[stage] * h / 6.0
             energy[0] += w * damper_power
             energy[1] += w * structural_power
@@ -113,19 +130,19 @@ def ground_sample(samples, k):
 
 
 @kernel
-def _measure(model_id, params, acc_state, acc_force, gamma, s, d, voltage, t, ag, sample, work):
+def _measure(model_id, model, s, d, voltage, t, ag, sample, work):
     """
     Write the true sensor outputs at t_k into ``sample`` (the layout of :mod:`signals`).
 
     The force is the model's at the state and the voltage applied over [t_k-1, t_k]; the
     absolute accelerations are M^-1 (gamma f - C x' - K x), eq. (15), as the acceleration rows
-    of the state matrix (a loop, summed in index order). ``work`` is the step's scratch (see
+    of A s + bf f (a loop, summed in index order). ``work`` is the step's scratch (see
     :func:`_advance`); the damper's derivative, not needed here, goes to its first block.
     """
-    n = gamma.size
-    m = s.size
-    stroke, rate = _stroke(gamma, s, 0)
-    force = damper_rhs_at(model_id, d, 0, stroke, rate, voltage, params, work, m)
+    n, a, bf, _, _, _, _, params = _layout(model)
+    m = 2 * n
+    stroke, rate = _stroke(model, s, 0)
+    force = damper_rhs_at(model_id, d, 0, stroke, rate, voltage, model, params, work, m)
     sample[SAMPLE_T] = t
     sample[SAMPLE_GROUND] = ag
     sample[SAMPLE_FORCE] = force
@@ -137,13 +154,13 @@ def _measure(model_id, params, acc_state, acc_force, gamma, s, d, voltage, t, ag
     for i in range(n):
         acc = 0.0
         for j in range(m):
-            acc += acc_state[i, j] * s[j]
-        sample[SAMPLE_X + m + i] = acc + acc_force[i] * force
+            acc += model[a + m * (n + i) + j] * s[j]
+        sample[SAMPLE_X + m + i] = acc + model[bf + n + i] * force
 
 
 @kernel(inline='always')
-def _step(model_id, a, bf, bg, c, mass, gamma, params, s, d, energy, work, dt, substeps,
-          control_start, fail_safe, v_max, k, voltage, ag0, ag1):
+def _step(model_id, model, s, d, energy, work, dt, substeps, control_start, fail_safe, v_max,
+          k, voltage, ag0, ag1):
     """
     Apply ``voltage`` over [t_k, t_k+1] and advance s, d and energy one sample, in place.
 
@@ -157,8 +174,7 @@ def _step(model_id, a, bf, bg, c, mass, gamma, params, s, d, energy, work, dt, s
     if k * dt < control_start - 1e-12:
         voltage = fail_safe
     voltage = min(max(voltage, 0.0), v_max)
-    _advance(model_id, a, bf, bg, c, mass, gamma, s, d, voltage, ag0, ag1, dt, substeps, params,
-             energy, work)
+    _advance(model_id, model, s, d, voltage, ag0, ag1, dt, substeps, energy, work)
     return voltage, rejected
 
 
@@ -270,14 +286,11 @@ class Plant:
                                                 self.damper.v_max)
         self.control_start = check.non_negative('control_start', control_start)
         a, b = self.structure.state_matrices()
-        self._a = np.ascontiguousarray(a)
-        self._bf = np.ascontiguousarray(b[:, 0])
-        self._bg = np.ascontiguousarray(b[:, 1])
-        self._gamma = np.ascontiguousarray(self.structure.gamma)
-        # the absolute floor accelerations as A s + b f (the state matrix's acceleration rows)
         n = self.structure.n
-        self._acc_state = np.ascontiguousarray(a[n:])
-        self._acc_force = np.ascontiguousarray(self._bf[n:])
+        # the kernels' model vector (layout in _layout)
+        self._model = np.concatenate((
+            [n], a.ravel(), b[:, 0], b[:, 1], self.structure.C.ravel(), self.structure.masses,
+            self.structure.gamma, self.damper.params)).astype(float)
         self._ground_samples = self._sample_ground_motion()
         self._work = np.empty(5 * (2 * n + self.damper.n_states))
         self.reset()
@@ -322,15 +335,14 @@ class Plant:
 
     def true_force(self):
         """Damper force (N) at the current state with the voltage currently applied."""
-        stroke, rate = _stroke(self._gamma, self.state, 0)
+        stroke, rate = _stroke(self._model, self.state, 0)
         return self.damper.force(self.damper_state, stroke, rate, self.voltage)[0]
 
     def _sample_vector(self):
         """Return the true sensor outputs at t_k as a sample vector (see :mod:`signals`)."""
         sample = np.empty(SAMPLE_X + 3 * self.structure.n)
-        _measure(self.damper.model_id, self.damper.params, self._acc_state, self._acc_force,
-                 self._gamma, self.state, self.damper_state, self.voltage, self.t,
-                 self.ground_acceleration(self.k), sample, self._work)
+        _measure(self.damper.model_id, self._model, self.state, self.damper_state, self.voltage,
+                 self.t, self.ground_acceleration(self.k), sample, self._work)
         return sample
 
     def measure(self, with_noise=True):
@@ -355,14 +367,9 @@ class Plant:
         if not self.link.perfect:
             voltage = self.link.transmit(voltage)
         self.voltage, rejected = _step(
-            *self._kernel_model(), self.state, self.damper_state, self.energy, self._work,
-            self.dt, self.substeps, self.control_start, self.fail_safe_voltage,
+            self.damper.model_id, self._model, self.state, self.damper_state, self.energy,
+            self._work, self.dt, self.substeps, self.control_start, self.fail_safe_voltage,
             self.damper.v_max, self.k, voltage, self.ground_acceleration(self.k),
             self.ground_acceleration(self.k + 1))
         self.rejected_voltages += int(rejected)
         self.k += 1
-
-    def _kernel_model(self):
-        """Return the step kernel's constant leading arguments (the compiled loop's too)."""
-        return (self.damper.model_id, self._a, self._bf, self._bg, self.structure.C,
-                self.structure.masses, self._gamma, self.damper.params)
