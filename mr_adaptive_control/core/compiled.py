@@ -67,11 +67,11 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
 
     The plant: its damper's model id, its model vector (see :mod:`plant`), ``settings`` (dt,
     substeps, control_start, fail-safe voltage, v_max), its state s, d, energy and step
-    scratch ``work``, and ``voltage``, the one applied before the first sample. The controller: ``law`` (with
-    ``constant`` its voltage or v_max), ``force_law``, and the (state, parameters) vectors of
-    the identifier, the force law and the voltage law. Row j of x, xd, abs_acc, scalars
-    (x''_g, f, stroke, stroke rate) and applied, and column j of telemetry, receive sample
-    start + j. Return (last applied voltage, rejected voltages).
+    scratch ``work``, and ``voltage``, the one applied before the first sample. The
+    controller: ``law`` (with ``constant`` its voltage or v_max), ``force_law``, and the
+    (state, parameters) vectors of the identifier, the force law and the voltage law. Row j
+    of x, xd, abs_acc, scalars (x''_g, f, stroke, stroke rate) and applied, and column j of
+    telemetry, receive sample start + j. Return (last applied voltage, rejected voltages).
     """
     dt, substeps, control_start, fail_safe, v_max = settings
     ident_state, ident_params = identifier
