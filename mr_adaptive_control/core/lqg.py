@@ -137,15 +137,16 @@ def _floor_noise_input(structure, dt):
 # whether a sample was accepted since reset, samples rejected since then, then s_hat (N
 # entries) and the scratch of one update, which holds nothing between samples: two N-blocks
 # the prediction and the correction alternate between (s_hat stays untouched until the
-# update is known finite) and the M innovations.
+# update is known finite) and a third for the M <= N innovations (N whatever M is, so a law
+# rebuilt with other measured floors still carries the state of the old one).
 _FORCE_COMMAND, _REJECTED, _LAST_GROUND, _LAST_FORCE, _STARTED, _MISSED, _ESTIMATE = range(7)
 #: Names of :func:`lqg_telemetry`'s values, in order.
 LQG_TELEMETRY_NAMES = ('force_command', 'estimated_x1', 'estimated_xd1')
 
 
-def _state_size(size, outputs):
-    """Return the length of the state vector of a law of N = ``size`` states, M outputs."""
-    return _ESTIMATE + 3 * size + outputs
+def _state_size(size):
+    """Return the length of the state vector of a law of N = ``size`` states."""
+    return _ESTIMATE + 4 * size
 
 
 @kernel(inline='always')
@@ -338,7 +339,7 @@ class LQGForceCommand:
         self._params = np.concatenate((
             (2 * n, 2 * m), ad.ravel(), bd[:, 0], g0, g1, index,
             self.kalman_gain.T.ravel(), self.gain))
-        self._state = np.zeros(_state_size(2 * n, 2 * m))
+        self._state = np.zeros(_state_size(2 * n))
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
         lqg_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3 * n))
