@@ -336,3 +336,17 @@ def test_clipped_optimal_closed_loop_smoke():
     bare = run(Plant(building, None, Sine(2.0, F1), dt=DT), ClippedOptimalController(
         LQGForceCommand(building)), 1.0)
     assert rms(result.abs_acc[500:, 2]) < 0.5 * rms(bare.abs_acc[500:, 2])
+
+
+def test_a_law_rebuilt_with_other_measured_floors_carries_the_estimate():
+    """A live change of measured_floors rebuilds the law; its state must still fit."""
+    from mr_adaptive_control.core.jit import carry_state
+    structure = ShearBuilding()
+    old = LQGForceCommand(structure, measured_floors=(1, 2))
+    sample = Measurement(t=0.0, x=np.array([1e-3, 2e-3, 3e-3]), xd=np.array([0.01, 0.0, -0.01]),
+                         abs_acc=np.zeros(3), ground_acc=0.1, force=5.0, stroke=-1e-3,
+                         stroke_rate=-0.01, voltage=0.0)
+    old.update(sample)
+    new = carry_state(LQGForceCommand(structure, measured_floors=(1,)), old)
+    assert np.array_equal(new.estimate, old.estimate)
+    assert np.isfinite(new.update(sample))

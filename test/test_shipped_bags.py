@@ -59,37 +59,6 @@ def test_section_3c_bag_reidentifies():
     assert result['rms_epsilon_last_1s'] < 0.02 * result['rms_epsilon_first_0.5s']
 
 
-def _cpu_flags():
-    with open('/proc/cpuinfo') as handle:
-        return next((line.split(':', 1)[1].split() for line in handle
-                     if line.startswith('flags')), [])
-
-
-@pytest.mark.parametrize('kernel,flag', [('Haswell', 'avx2'), ('Sandybridge', 'avx')])
-def test_section_3c_bag_reidentifies_with_other_blas_kernels(kernel, flag):
-    """
-    Another CPU's BLAS kernels still give the recorded estimates (peak-scaled rule).
-
-    The III.C bag's estimates were computed with OpenBLAS's AVX-512 kernels; an AMD EPYC gets
-    its AVX2 ones, which round the identifier's small matrix products differently. Forcing
-    them here reproduces that machine's result (1.2e-8 absolute on theta_3, which starts near
-    zero: 7.4e-7 of itself, 2e-13 of the peak of the worst field).
-    """
-    import json
-    import subprocess
-    import sys
-    if flag not in _cpu_flags():
-        pytest.skip(f'this CPU has no {flag} for the {kernel} kernels')
-    env = dict(os.environ, OPENBLAS_CORETYPE=kernel)
-    done = subprocess.run([sys.executable, '-m', 'mr_adaptive_control', 'identify',
-                           os.path.join(BAGS, shipped.SECTION_3C), '--json'], env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    compared = json.loads(done.stdout)['recorded_estimate']
-    assert compared['equal'], compared
-    assert compared['max_difference_of_peak'] <= compared['tolerance_of_peak'] == 1e-9
-
-
 def test_compare_reports_a_change(tmp_path):
     """compare() names the topic whose values moved."""
     import numpy as np

@@ -18,8 +18,9 @@ from mr_adaptive_control.bag.reader import BagError
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 #: Largest difference, as a fraction of a signal's peak (:func:`peak_scaled_difference`), still
-#: the same result: between CPUs the last bits reach 2e-13 of a peak (the III.C bag re-identified
-#: with OpenBLAS's AVX2 instead of its AVX-512 kernels), a change of the numerics moves far more.
+#: the same result: a change of rounding reaches 2e-13 of a peak (the III.C bag's estimates,
+#: recorded with OpenBLAS's products, re-identified with the kernels' loops or on another CPU's
+#: BLAS), a change of the numerics moves far more.
 SAME_RESULT = 1e-9
 _VECTOR3_STAMPED = {'geometry_msgs/msg/WrenchStamped': lambda m: m.wrench.force.x,
                     'geometry_msgs/msg/AccelStamped': lambda m: m.accel.linear.x}
@@ -118,11 +119,11 @@ def peak_scaled_difference(reference, other):
     """
     Return, per column, max |other - reference| / peak |reference| over the rows.
 
-    A value computed on another machine differs in its last bits (the BLAS kernels and libm
-    paths a CPU is given round differently, and a recursive estimator carries the rounding
-    on), so a difference is judged on each signal's peak over the run, a scale that is near
-    zero only for a signal that is: an element-by-element ratio blows up wherever the signal
-    crosses zero. Rows where either side is non-finite are left out; a column whose peak is
+    A value computed on another machine, or by code that sums in another order, differs in
+    its last bits (the libm paths a CPU is given round differently, and a recursive estimator
+    carries the rounding on), so a difference is judged on each signal's peak over the run,
+    a scale that is near zero only for a signal that is: an element-by-element ratio blows up
+    wherever the signal crosses zero. Rows where either side is non-finite are left out; a column whose peak is
     0 is judged in absolute terms. Both arguments are (rows, columns) or 1-D arrays.
     """
     reference = np.asarray(reference, dtype=float)
