@@ -123,8 +123,9 @@ def peak_scaled_difference(reference, other):
     its last bits (the libm paths a CPU is given round differently, and a recursive estimator
     carries the rounding on), so a difference is judged on each signal's peak over the run,
     a scale that is near zero only for a signal that is: an element-by-element ratio blows up
-    wherever the signal crosses zero. Rows where either side is non-finite are left out; a column whose peak is
-    0 is judged in absolute terms. Both arguments are (rows, columns) or 1-D arrays.
+    wherever the signal crosses zero. Rows where either side is non-finite are left out; a
+    column whose peak is 0 is judged in absolute terms. Both arguments are (rows, columns) or
+    1-D arrays.
     """
     reference = np.asarray(reference, dtype=float)
     other = np.asarray(other, dtype=float)
