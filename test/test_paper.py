@@ -8,12 +8,16 @@ import warnings
 
 import numpy as np
 import pytest
+import scipy.linalg
+import scipy.signal
 
+from mr_adaptive_control.core import ground_motion as gm
 from mr_adaptive_control.core import metrics as met
 from mr_adaptive_control.core.dampers import BoucWenDamper, SpencerDamper
 from mr_adaptive_control.core.dampers import PAPER_TRUE, PaperDamper, prescribed_stroke_loop
 from mr_adaptive_control.core.identifier import AdaptiveIdentifier
 from mr_adaptive_control.core.signals import Measurement
+from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.scenario import EL_CENTRO, run_scenario
 from mr_adaptive_control.shipped_bags import section_3c_inputs
 
@@ -233,3 +237,121 @@ def test_fig8_first_mode_peaks_suppressed_higher_modes_not():
     assert met.peak_db_reduction(f, h_ad[:, 0], h_none[:, 0], first) < -12.0
     assert met.peak_db_reduction(f, h_ad[:, 2], h_none[:, 2], first) < -12.0
     assert met.peak_db_reduction(f, h_ad[:, 2], h_none[:, 2], third) > 0.0
+
+
+def _peak_changes(freq, h, h_reference, modes):
+    """Peak change (dB) in each mode's band (0.8-1.2 f_mode): array (mode, floor)."""
+    return np.array([met.peak_db_reduction(freq, h, h_reference, (0.8 * f, 1.2 * f))
+                     for f in modes])
+
+
+def test_fig8_a_floor_1_damper_reaches_the_third_mode_little_and_locking_story_1_raises_it():
+    """
+    Fig. 8, analytic: what a linear viscous damper c at floor 1 can do to the third mode.
+
+    Mode 3 keeps 7 % of its strain energy in story 1 (mode 1: 62 %), so a floor-1 damper adds
+    at most ~6 % damping to it (at c ~ 8.5 kN s/m) against ~29 % to mode 1. Every c from 100 N
+    s/m to 20 kN s/m still lowers every peak on every floor (mode 3 on floor 3 by 12 dB at c =
+    4.2 kN s/m). Locking story 1 (c -> inf) moves the second mode to the 21.5 Hz of floors 2-3
+    on a rigid story 1, inside the third mode's band, where floors 2 and 3 then peak > 10 dB
+    above the bare third mode while floor 1 moves with the ground.
+    """
+    bare = ShearBuilding()
+    modes, _ = bare.modal()
+    _, shapes = scipy.linalg.eigh(bare.K, bare.M)
+    story_1_share = [bare.stiffness[0] * s[0] ** 2 / (s @ bare.K @ s) for s in shapes.T]
+    assert story_1_share[2] < 0.1 < 0.5 < story_1_share[0]
+    # up to 15.8 kN s/m all three modes stay oscillatory (modal() lists only those)
+    zeta = np.array([ShearBuilding(damping=(bare.damping[0] + c, *bare.damping[1:])).modal()[1]
+                     for c in np.logspace(1.0, 4.2, 161)])
+    assert zeta.shape[1] == 3
+    assert 0.05 < zeta[:, 2].max() < 0.07
+    assert zeta[:, 0].max() > 0.25
+    grid = np.arange(0.5, 40.0, 0.002)
+    h_bare = bare.frf(grid)
+    for c in (100.0, 1000.0, 4200.0, 20000.0):
+        assert np.all(_peak_changes(grid, bare.frf(grid, added_damping=c), h_bare, modes) < -1.0)
+    assert _peak_changes(grid, bare.frf(grid, added_damping=4200.0), h_bare, modes)[2, 2] < -12.0
+    locked = bare.frf(grid, added_damping=1e7)
+    third = (grid >= 0.8 * modes[2]) & (grid <= 1.2 * modes[2])
+    upper = ShearBuilding(bare.masses[1:], bare.damping[1:], bare.stiffness[1:])
+    assert abs(grid[third][np.argmax(np.abs(locked[third, 2]))] - upper.modal()[0][1]) < 0.05
+    change = _peak_changes(grid, locked, h_bare, modes)[2]
+    assert change[0] < -10.0 and change[1] > 5.0 and change[2] > 10.0
+
+
+def _kanai_tajimi_runs(strategy, seeds, **overrides):
+    """Run ``strategy`` on the 30 s Kanai-Tajimi record of each seed; return the results."""
+    kt = {'excitation': 'kanai-tajimi', 'excitation.time_scale': 1.0,
+          'excitation.delay': 0.0, 'control_start': 0.0, **overrides}
+    return [run_scenario(strategy, dict(kt), 30.0, record=gm.kanai_tajimi(seed=seed))[1]
+            for seed in seeds]
+
+
+def _h1(results, nperseg=4096):
+    """H1 estimate (freq, H, coherence) of the records of ``results`` one after another."""
+    return met.h1_frf(np.concatenate([r.ground_acc for r in results]),
+                      np.concatenate([r.abs_acc for r in results]), fs=1000.0, nperseg=nperseg)
+
+
+@pytest.mark.slow
+def test_fig8_third_mode_rise_is_the_adaptive_loops_force_not_a_limit_of_the_damper():
+    """
+    Fig. 8: the third mode's rise on floor 3 comes from the adaptive loop's damper force.
+
+    Measured on the 30 s Kanai-Tajimi record of seeds 0-19. One record (what ``mrac frf``
+    uses) gives the rise, but at a bin whose coherence is < 0.5: most of the response there
+    is not linear in the ground motion. The 20 records averaged give the linear part: it
+    falls on floors 1 and 3. The whole response power there, |H1| / sqrt(coherence), rises:
+    the damper force in the band (18.9-28.4 Hz) is 2x passive-on's and almost incoherent with
+    the ground. The damper itself can do it: at 0 V every peak on floors 1 and 3 falls.
+    Full voltage stiffens story 1 (pre-yield stiffness sigma_a + sigma_0 v), which pulls the
+    second mode up into the third mode's band (below 21.5 Hz) and raises its peak there.
+    Printed by ``pytest -s test/test_paper.py -k fig8``.
+    """
+    modes, _ = ShearBuilding().modal()
+    seeds = range(20)
+    runs = {name: _kanai_tajimi_runs(name, seeds)
+            for name in ('none', 'passive-off', 'passive-on', 'adaptive')}
+    one = {name: _h1(results[:1]) for name, results in runs.items()}
+    every = {name: _h1(results) for name, results in runs.items()}
+    freq = one['none'][0]
+    third = (freq >= 0.8 * modes[2]) & (freq <= 1.2 * modes[2])
+
+    def power(estimate):
+        return np.abs(estimate[1]) / np.sqrt(estimate[2])
+
+    changes = {}
+    for name in runs:
+        changes[name] = {
+            'one record': _peak_changes(freq, one[name][1], one['none'][1], modes),
+            '20 records': _peak_changes(freq, every[name][1], every['none'][1], modes),
+            'power, 20': _peak_changes(freq, power(every[name]), power(every['none']), modes)}
+        for what, change in changes[name].items():
+            print(f'{name:12s} {what:10s} modes 1/2/3 on floors 1/2/3 (dB): '
+                  + ' | '.join('/'.join(f'{x:+.1f}' for x in mode) for mode in change))
+    adaptive = changes['adaptive']
+    assert adaptive['one record'][2, 2] > 0.0
+    peak = np.argmax(np.abs(one['adaptive'][1][third, 2]))
+    assert one['adaptive'][2][third, 2][peak] < 0.5
+    assert adaptive['20 records'][2, 0] < -2.0 and adaptive['20 records'][2, 2] < -2.0
+    assert adaptive['power, 20'][2, 2] > 2.0
+    assert changes['passive-off']['power, 20'][2, 2] < -4.0
+
+    def band_force(results):
+        force = np.concatenate([r.force for r in results])
+        f, psd = scipy.signal.welch(force, fs=1000.0, nperseg=4096)
+        band = (f >= 0.8 * modes[2]) & (f <= 1.2 * modes[2])
+        return np.sqrt(np.sum(psd[band]) * (f[1] - f[0]))
+
+    print('damper force RMS in the third mode band (N): '
+          + ', '.join(f'{name} {band_force(runs[name]):.1f}' for name in runs if name != 'none'))
+    assert band_force(runs['adaptive']) > 1.5 * band_force(runs['passive-on'])
+    _, _, force_coherence = met.h1_frf(np.concatenate([r.ground_acc for r in runs['adaptive']]),
+                                       np.concatenate([r.force for r in runs['adaptive']]),
+                                       fs=1000.0, nperseg=4096)
+    assert np.mean(force_coherence[third]) < 0.3
+    assert np.all(changes['passive-off']['one record'][:, [0, 2]] < -3.0)
+    on, off = every['passive-on'][1][third, 2], every['passive-off'][1][third, 2]
+    assert 20.0 * np.log10(np.abs(on).max() / np.abs(off).max()) > 4.0
+    assert 19.0 < freq[third][np.argmax(np.abs(on))] < 21.5
