@@ -220,8 +220,9 @@ def test_fig8_first_mode_peaks_suppressed_higher_modes_not():
     """
     Fig. 8: first-mode peaks fall by > 12 dB; the third mode of floor 3 is amplified.
 
-    The paper says all resonance peaks are suppressed; with a semi-active damper at the
-    first floor the third mode of floor 3 rises (measured +5 dB), which the README reports.
+    The paper says all resonance peaks are suppressed; in the H1 estimate of one 30 s record
+    (``mrac frf``) the fully adaptive loop raises the third mode of floor 3 (measured +5 dB),
+    which the README reports. Why, and what a floor-1 damper can do: the two tests below.
     """
     kt = {'excitation': 'kanai-tajimi', 'excitation.time_scale': 1.0,
           'excitation.delay': 0.0, 'control_start': 0.0}
@@ -250,7 +251,7 @@ def test_fig8_a_floor_1_damper_reaches_the_third_mode_little_and_locking_story_1
     Fig. 8, analytic: what a linear viscous damper c at floor 1 can do to the third mode.
 
     Mode 3 keeps 7 % of its strain energy in story 1 (mode 1: 62 %), so a floor-1 damper adds
-    at most ~6 % damping to it (at c ~ 8.5 kN s/m) against ~29 % to mode 1. Every c from 100 N
+    at most ~6 % damping to it (at c ~ 8.7 kN s/m) against ~29 % to mode 1. Every c from 100 N
     s/m to 20 kN s/m still lowers every peak on every floor (mode 3 on floor 3 by 12 dB at c =
     4.2 kN s/m). Locking story 1 (c -> inf) moves the second mode to the 21.5 Hz of floors 2-3
     on a rigid story 1, inside the third mode's band, where floors 2 and 3 then peak > 10 dB
@@ -262,36 +263,49 @@ def test_fig8_a_floor_1_damper_reaches_the_third_mode_little_and_locking_story_1
     story_1_share = [bare.stiffness[0] * s[0] ** 2 / (s @ bare.K @ s) for s in shapes.T]
     assert story_1_share[2] < 0.1 < 0.5 < story_1_share[0]
     # up to 15.8 kN s/m all three modes stay oscillatory (modal() lists only those)
+    added = np.logspace(1.0, 4.2, 161)
     zeta = np.array([ShearBuilding(damping=(bare.damping[0] + c, *bare.damping[1:])).modal()[1]
-                     for c in np.logspace(1.0, 4.2, 161)])
+                     for c in added])
     assert zeta.shape[1] == 3
+    print('story-1 share of the strain energy, modes 1/2/3: '
+          + '/'.join(f'{share:.3f}' for share in story_1_share))
+    best = np.argmax(zeta[:, 2])
+    print(f'highest mode-3 damping ratio of a floor-1 viscous damper: {100 * zeta[best, 2]:.2f} % '
+          f'at c = {added[best]:.0f} N s/m (mode 1 there {100 * zeta[best, 0]:.1f} %; '
+          f'mode 1 at c = {added[-1]:.0f} N s/m: {100 * zeta[-1, 0]:.1f} %)')
+    assert 0 < best < added.size - 1
     assert 0.05 < zeta[:, 2].max() < 0.07
     assert zeta[:, 0].max() > 0.25
     grid = np.arange(0.5, 40.0, 0.002)
     h_bare = bare.frf(grid)
-    for c in (100.0, 1000.0, 4200.0, 20000.0):
-        assert np.all(_peak_changes(grid, bare.frf(grid, added_damping=c), h_bare, modes) < -1.0)
-    assert _peak_changes(grid, bare.frf(grid, added_damping=4200.0), h_bare, modes)[2, 2] < -12.0
-    locked = bare.frf(grid, added_damping=1e7)
+    responses = {c: bare.frf(grid, added_damping=c)
+                 for c in (100.0, 1000.0, 4200.0, 20000.0, 5e4, 1e5, 1e7)}
+    changes = {c: _peak_changes(grid, h, h_bare, modes) for c, h in responses.items()}
+    for c, change in changes.items():
+        print(f'viscous c = {c:.0f} N s/m, modes 1/2/3 on floors 1/2/3 (dB): '
+              + ' | '.join('/'.join(f'{x:+.1f}' for x in mode) for mode in change))
+    assert all(np.all(change < -1.0) for c, change in changes.items() if c <= 20000.0)
+    assert changes[4200.0][2, 2] < -12.0
+    # c = 1e7 N s/m: story 1 locked
     third = (grid >= 0.8 * modes[2]) & (grid <= 1.2 * modes[2])
     upper = ShearBuilding(bare.masses[1:], bare.damping[1:], bare.stiffness[1:])
-    assert abs(grid[third][np.argmax(np.abs(locked[third, 2]))] - upper.modal()[0][1]) < 0.05
-    change = _peak_changes(grid, locked, h_bare, modes)[2]
-    assert change[0] < -10.0 and change[1] > 5.0 and change[2] > 10.0
+    locked_peak = grid[third][np.argmax(np.abs(responses[1e7][third, 2]))]
+    assert abs(locked_peak - upper.modal()[0][1]) < 0.05
+    assert changes[1e7][2, 0] < -10.0 and changes[1e7][2, 1] > 5.0 and changes[1e7][2, 2] > 10.0
 
-
-def _kanai_tajimi_runs(strategy, seeds, **overrides):
+def _kanai_tajimi_runs(strategy, seeds):
     """Run ``strategy`` on the 30 s Kanai-Tajimi record of each seed; return the results."""
     kt = {'excitation': 'kanai-tajimi', 'excitation.time_scale': 1.0,
-          'excitation.delay': 0.0, 'control_start': 0.0, **overrides}
+          'excitation.delay': 0.0, 'control_start': 0.0}
     return [run_scenario(strategy, dict(kt), 30.0, record=gm.kanai_tajimi(seed=seed))[1]
             for seed in seeds]
 
 
-def _h1(results, nperseg=4096):
-    """H1 estimate (freq, H, coherence) of the records of ``results`` one after another."""
+def _h1(results, output='abs_acc'):
+    """H1 estimate (freq, H, coherence) from x''_g to ``output`` over the records, in turn."""
     return met.h1_frf(np.concatenate([r.ground_acc for r in results]),
-                      np.concatenate([r.abs_acc for r in results]), fs=1000.0, nperseg=nperseg)
+                      np.concatenate([getattr(r, output) for r in results]), fs=1000.0,
+                      nperseg=4096)
 
 
 @pytest.mark.slow
@@ -310,8 +324,7 @@ def test_fig8_third_mode_rise_is_the_adaptive_loops_force_not_a_limit_of_the_dam
     Printed by ``pytest -s test/test_paper.py -k fig8``.
     """
     modes, _ = ShearBuilding().modal()
-    seeds = range(20)
-    runs = {name: _kanai_tajimi_runs(name, seeds)
+    runs = {name: _kanai_tajimi_runs(name, range(20))
             for name in ('none', 'passive-off', 'passive-on', 'adaptive')}
     one = {name: _h1(results[:1]) for name, results in runs.items()}
     every = {name: _h1(results) for name, results in runs.items()}
@@ -320,6 +333,11 @@ def test_fig8_third_mode_rise_is_the_adaptive_loops_force_not_a_limit_of_the_dam
 
     def power(estimate):
         return np.abs(estimate[1]) / np.sqrt(estimate[2])
+
+    def band_force(results):
+        _, psd = scipy.signal.welch(np.concatenate([r.force for r in results]), fs=1000.0,
+                                    nperseg=4096)
+        return np.sqrt(np.sum(psd[third]) * (freq[1] - freq[0]))
 
     changes = {}
     for name in runs:
@@ -330,28 +348,23 @@ def test_fig8_third_mode_rise_is_the_adaptive_loops_force_not_a_limit_of_the_dam
         for what, change in changes[name].items():
             print(f'{name:12s} {what:10s} modes 1/2/3 on floors 1/2/3 (dB): '
                   + ' | '.join('/'.join(f'{x:+.1f}' for x in mode) for mode in change))
+    force = {name: band_force(runs[name]) for name in ('passive-off', 'passive-on', 'adaptive')}
+    print('damper force RMS in the third mode band (N): '
+          + ', '.join(f'{name} {value:.1f}' for name, value in force.items()))
     adaptive = changes['adaptive']
+    # one record: the rise, at a bin where the response is mostly not linear in x''_g
     assert adaptive['one record'][2, 2] > 0.0
     peak = np.argmax(np.abs(one['adaptive'][1][third, 2]))
     assert one['adaptive'][2][third, 2][peak] < 0.5
+    # 20 records: the linear part falls; the response power rises, driven by the force
     assert adaptive['20 records'][2, 0] < -2.0 and adaptive['20 records'][2, 2] < -2.0
     assert adaptive['power, 20'][2, 2] > 2.0
-    assert changes['passive-off']['power, 20'][2, 2] < -4.0
-
-    def band_force(results):
-        force = np.concatenate([r.force for r in results])
-        f, psd = scipy.signal.welch(force, fs=1000.0, nperseg=4096)
-        band = (f >= 0.8 * modes[2]) & (f <= 1.2 * modes[2])
-        return np.sqrt(np.sum(psd[band]) * (f[1] - f[0]))
-
-    print('damper force RMS in the third mode band (N): '
-          + ', '.join(f'{name} {band_force(runs[name]):.1f}' for name in runs if name != 'none'))
-    assert band_force(runs['adaptive']) > 1.5 * band_force(runs['passive-on'])
-    _, _, force_coherence = met.h1_frf(np.concatenate([r.ground_acc for r in runs['adaptive']]),
-                                       np.concatenate([r.force for r in runs['adaptive']]),
-                                       fs=1000.0, nperseg=4096)
-    assert np.mean(force_coherence[third]) < 0.3
+    assert force['adaptive'] > 1.5 * force['passive-on']
+    assert np.mean(_h1(runs['adaptive'], 'force')[2][third]) < 0.3
+    # the damper at 0 V lowers every peak on floors 1 and 3
     assert np.all(changes['passive-off']['one record'][:, [0, 2]] < -3.0)
+    assert changes['passive-off']['power, 20'][2, 2] < -4.0
+    # full voltage: the stiffened second mode peaks in the third mode's band
     on, off = every['passive-on'][1][third, 2], every['passive-off'][1][third, 2]
     assert 20.0 * np.log10(np.abs(on).max() / np.abs(off).max()) > 4.0
     assert 19.0 < freq[third][np.argmax(np.abs(on))] < 21.5
