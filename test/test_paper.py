@@ -348,19 +348,30 @@ def test_fig8_third_mode_rise_is_the_adaptive_loops_force_not_a_limit_of_the_dam
         for what, change in changes[name].items():
             print(f'{name:12s} {what:10s} modes 1/2/3 on floors 1/2/3 (dB): '
                   + ' | '.join('/'.join(f'{x:+.1f}' for x in mode) for mode in change))
+    per_record = {name: [_peak_changes(freq, _h1([run])[1], _h1([bare])[1], modes)[2, 2]
+                         for run, bare in zip(runs[name], runs['none'])]
+                  for name in ('passive-off', 'adaptive')}
+    for name, values in per_record.items():
+        print(f'{name}: third mode on floor 3, each record alone (dB): '
+              + ' '.join(f'{x:+.1f}' for x in values))
     force = {name: band_force(runs[name]) for name in ('passive-off', 'passive-on', 'adaptive')}
+    force_coherence = np.mean(_h1(runs['adaptive'], 'force')[2][third])
     print('damper force RMS in the third mode band (N): '
-          + ', '.join(f'{name} {value:.1f}' for name, value in force.items()))
+          + ', '.join(f'{name} {value:.1f}' for name, value in force.items())
+          + f'; mean coherence of the adaptive force with x\'\'_g there {force_coherence:.2f}')
     adaptive = changes['adaptive']
     # one record: the rise, at a bin where the response is mostly not linear in x''_g
     assert adaptive['one record'][2, 2] > 0.0
+    assert np.mean(per_record['adaptive']) > 2.0 and max(per_record['passive-off']) < 0.0
     peak = np.argmax(np.abs(one['adaptive'][1][third, 2]))
+    print(f'coherence at the adaptive loop\'s one-record peak on floor 3 '
+          f'({freq[third][peak]:.2f} Hz): {one["adaptive"][2][third, 2][peak]:.2f}')
     assert one['adaptive'][2][third, 2][peak] < 0.5
     # 20 records: the linear part falls; the response power rises, driven by the force
     assert adaptive['20 records'][2, 0] < -2.0 and adaptive['20 records'][2, 2] < -2.0
     assert adaptive['power, 20'][2, 2] > 2.0
     assert force['adaptive'] > 1.5 * force['passive-on']
-    assert np.mean(_h1(runs['adaptive'], 'force')[2][third]) < 0.3
+    assert force_coherence < 0.3
     # the damper at 0 V lowers every peak on floors 1 and 3
     assert np.all(changes['passive-off']['one record'][:, [0, 2]] < -3.0)
     assert changes['passive-off']['power, 20'][2, 2] < -4.0
