@@ -293,6 +293,7 @@ def test_fig8_a_floor_1_damper_reaches_the_third_mode_little_and_locking_story_1
     assert abs(locked_peak - upper.modal()[0][1]) < 0.05
     assert changes[1e7][2, 0] < -10.0 and changes[1e7][2, 1] > 5.0 and changes[1e7][2, 2] > 10.0
 
+
 def _kanai_tajimi_runs(strategy, seeds):
     """Run ``strategy`` on the 30 s Kanai-Tajimi record of each seed; return the results."""
     kt = {'excitation': 'kanai-tajimi', 'excitation.time_scale': 1.0,
@@ -358,14 +359,14 @@ def test_fig8_third_mode_rise_is_the_adaptive_loops_force_not_a_limit_of_the_dam
     force_coherence = np.mean(_h1(runs['adaptive'], 'force')[2][third])
     print('damper force RMS in the third mode band (N): '
           + ', '.join(f'{name} {value:.1f}' for name, value in force.items())
-          + f'; mean coherence of the adaptive force with x\'\'_g there {force_coherence:.2f}')
+          + f'; mean coherence of the adaptive force with the ground there {force_coherence:.2f}')
     adaptive = changes['adaptive']
     # one record: the rise, at a bin where the response is mostly not linear in x''_g
     assert adaptive['one record'][2, 2] > 0.0
     assert np.mean(per_record['adaptive']) > 2.0 and max(per_record['passive-off']) < 0.0
     peak = np.argmax(np.abs(one['adaptive'][1][third, 2]))
-    print(f'coherence at the adaptive loop\'s one-record peak on floor 3 '
-          f'({freq[third][peak]:.2f} Hz): {one["adaptive"][2][third, 2][peak]:.2f}')
+    print(f'coherence at the adaptive one-record peak on floor 3 ({freq[third][peak]:.2f} Hz): '
+          f'{one["adaptive"][2][third, 2][peak]:.2f}')
     assert one['adaptive'][2][third, 2][peak] < 0.5
     # 20 records: the linear part falls; the response power rises, driven by the force
     assert adaptive['20 records'][2, 0] < -2.0 and adaptive['20 records'][2, 2] < -2.0
