@@ -363,6 +363,11 @@ PARAMETERS = _rows(
           '(0: off)', 0.0, 1e9, change='next_run'),
     Param('reference.force_limit', 0.0, 'N', '|f_c| is clipped to it (0: no clip)', 0.0, 1e12,
           change='live'),
+    Param('reference.command_limit', False, '', 'clip f_c into the forces the identified '
+          'damper can give over the next sample (the inverse (14) with v in [0, v_max]; the '
+          'node then also reads /damper/estimate)'),
+    Param('reference.anti_windup', False, '', 'hold theta_S_hat while f_c is beyond those '
+          'forces and (23) would push it further (reads /damper/estimate too)'),
     # -- the inverse voltage controller (14)
     Param('inverse.delta', 10.0, 'N/V', 'dead band delta of (14) (the unit of beta)',
           1e-12, 1e12, change='live'),
@@ -449,7 +454,9 @@ _PLANT_ONLY = ('damper.model', 'mismatch.mass', 'mismatch.damping', 'mismatch.st
 NODES = {
     'plant': _EVERY_NODE + _STRUCTURE + _PLANT_ONLY,
     'damper_identifier': _SAMPLE_NODE + ('v_max',) + _prefixed('identifier'),
-    'reference_controller': _SAMPLE_NODE + _prefixed('reference'),
+    # v_max, sigma_2 and the inverse's: the damper's force range (reference.command_limit)
+    'reference_controller': _SAMPLE_NODE + ('v_max', 'identifier.sigma_2')
+    + _prefixed('reference') + _prefixed('inverse'),
     'inverse_controller': _SAMPLE_NODE + ('v_max', 'identifier.sigma_2')
     + _prefixed('inverse'),
     'lqg_controller': _SAMPLE_NODE + _STRUCTURE + _prefixed('lqg') + ('voltage_law',),

@@ -100,6 +100,15 @@ def test_options_same_both_ways():
     _assert_same_runs(plant, controller)
 
 
+@pytest.mark.parametrize('options', [{'reference.command_limit': True},
+                                     {'reference.anti_windup': True},
+                                     {'reference.command_limit': True,
+                                      'reference.anti_windup': True}])
+def test_damper_limits_of_the_reference_same_both_ways(options):
+    """The force range of the inverse reaches the reference law alike in both loops."""
+    _assert_same_runs(*_build('adaptive', **options))
+
+
 @pytest.mark.parametrize('strategy', ['lqg', 'clipped-optimal'])
 def test_damper_between_floors_and_nominal_mismatch_same_both_ways(strategy):
     """The damper between floors 1 and 2 and an LQG on a stiffer nominal: both loops agree."""

@@ -42,14 +42,20 @@ def _offline(strategy, params):
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.parametrize('strategy,bundle', [
-    ('adaptive', False), ('lqg', False), ('clipped-optimal', False),
-    ('adaptive', True), ('lqg', True)])
-def test_lockstep_graph_equals_offline_runner(strategy, bundle):
-    """Also with ``sensor_bundle``: the controllers then read /structure/measurement only."""
+@pytest.mark.parametrize('strategy,bundle,options', [
+    ('adaptive', False, {}), ('lqg', False, {}), ('clipped-optimal', False, {}),
+    ('adaptive', True, {}), ('lqg', True, {}),
+    ('adaptive', False, {'reference.command_limit': True, 'reference.anti_windup': True})])
+def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
+    """
+    Also with sensor_bundle and with the reference's damper limits.
+
+    With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
+    limits the reference controller reads /damper/estimate too.
+    """
     node_params = ({'lqg_controller': {'voltage_law': 'clipped_optimal'}}
                    if strategy == 'clipped-optimal' else {})
-    with Graph(GRAPH_NODES[strategy], params=dict(SCENARIO, sensor_bundle=bundle),
+    with Graph(GRAPH_NODES[strategy], params=dict(SCENARIO, sensor_bundle=bundle, **options),
                node_params=node_params) as graph:
         graph.run(timeout=300.0)
         result = graph.result(telemetry_topics=TELEMETRY)

@@ -4,7 +4,9 @@ The fully adaptive loop of fig. 2: identifier (8)-(13) + force law + inverse (14
 :class:`InverseControlLoop` composes any force law (the adaptive reference controller (26),
 or the LQG baseline) with the adaptive identifier and the inverse voltage controller, so the
 paper's comparison of section V.C changes only the force law. The compiled closed loop
-(:mod:`compiled`) calls the three parts' kernels in the same order as :meth:`update`.
+(:mod:`compiled`) calls the three parts' kernels in the same order as :meth:`update`. A force
+law whose ``uses_force_range`` is true also gets the forces the inverse can command now
+(:meth:`InverseVoltageController.force_range`).
 """
 
 from mr_adaptive_control.core.signals import Controller
@@ -27,7 +29,11 @@ class InverseControlLoop(Controller):
     def update(self, measurement):
         """Identify, command, invert: the voltage for [t_k, t_k+1]."""
         estimate = self.identifier.update(measurement)
-        force_command = self.force_law.update(measurement)
+        if self.force_law.uses_force_range:
+            force_command = self.force_law.update(
+                measurement, self.inverse.force_range(measurement, estimate))
+        else:
+            force_command = self.force_law.update(measurement)
         return self.inverse.update(force_command, measurement, estimate)
 
     def telemetry(self):

@@ -24,8 +24,8 @@ from mr_adaptive_control.core.adaptive import InverseControlLoop
 from mr_adaptive_control.core.identifier import (AdaptiveIdentifier, ESTIMATE_FIELDS,
                                                  identifier_estimate, identifier_telemetry,
                                                  identifier_update)
-from mr_adaptive_control.core.inverse import (inverse_update, InverseVoltageController,
-                                              voltage_command)
+from mr_adaptive_control.core.inverse import (force_range, inverse_update,
+                                              InverseVoltageController, voltage_command)
 from mr_adaptive_control.core.jit import kernel
 from mr_adaptive_control.core.lqg import (clipped_voltage, ClippedOptimalController,
                                           lqg_telemetry, LQG_TELEMETRY_NAMES, lqg_update,
@@ -47,10 +47,10 @@ _UNUSED = np.zeros(1)
 
 
 @kernel(inline='always')
-def _force_law(kind, state, p, sample, telemetry):
+def _force_law(kind, state, p, sample, low, high, telemetry):
     """Return f_c of the force law ``kind`` for the sample; write its telemetry."""
     if kind == REFERENCE:
-        fc = reference_update(state, p, sample)
+        fc = reference_update(state, p, sample, low, high)
         reference_telemetry(state, telemetry)
     else:
         fc = lqg_update(state, p, sample)
@@ -88,16 +88,18 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
         if law == CONSTANT:
             command = constant
         elif law == CLIPPED:
-            fc = _force_law(LQG, force_state, force_params, sample, row)
+            fc = _force_law(LQG, force_state, force_params, sample, -np.inf, np.inf, row)
             command = clipped_voltage(fc, sample, constant)
             out_state[0] = command
             row[-1] = command
         else:
             identifier_update(ident_state, ident_params, sample)
-            # the force law writes row[:width], the identifier row[width:-1]
-            fc = _force_law(force_law, force_state, force_params, sample, row)
-            identifier_telemetry(ident_state, row, width)
             theta_at, z_hat, eps, sigma_1 = identifier_estimate(ident_state)
+            low, high = force_range(out_params, sample[SAMPLE_RATE], ident_state, theta_at,
+                                    z_hat, eps, sigma_1)
+            # the force law writes row[:width], the identifier row[width:-1]
+            fc = _force_law(force_law, force_state, force_params, sample, low, high, row)
+            identifier_telemetry(ident_state, row, width)
             command = inverse_update(out_state, out_params, fc, sample[SAMPLE_RATE],
                                      ident_state, theta_at, z_hat, eps, sigma_1)
             row[-1] = voltage_command(out_state)

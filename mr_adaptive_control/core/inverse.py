@@ -16,6 +16,11 @@ the notes found corrected: the printed "sigma_1 a0_hat |x'| z_hat" is theta3_hat
 dead band |beta| <= delta (no division by a vanishing gain), and v is clipped to [0, Vmax].
 The compiled kernel :func:`inverse_update` holds this math, for the class and for the compiled
 closed loop (:mod:`compiled`) alike.
+
+Read the other way, the same model gives the forces the inverse can command over the next
+sample, f = passive + d_beta v for v in [0, Vmax] (:func:`force_range`): what the identified
+damper can produce at the current state, which a force law may respect (the reference
+controller's ``command_limit`` and ``anti_windup``).
 """
 
 import numpy as np
@@ -28,6 +33,35 @@ from mr_adaptive_control.core.signals import all_finite
 # Layout of the state vector (voltage, unclipped v_c, rejected count) and of the parameters.
 _VOLTAGE, _UNCLIPPED, _REJECTED = range(3)
 _V_MAX, _DELTA, _OBSERVER_GAIN = range(3)
+
+
+@kernel(inline='always')
+def _identified_model(p, rate, theta, at, z_hat, eps, sigma_1):
+    """Return (passive force, d_beta) of (14): f = passive + d_beta v over the next sample."""
+    beta = theta[at + 1] * z_hat + theta[at + 4] * rate
+    d_beta = beta if abs(beta) > p[_DELTA] else p[_DELTA]
+    passive = (theta[at] * z_hat - theta[at + 2] * abs(rate) * z_hat + theta[at + 3] * rate
+               - sigma_1 * p[_OBSERVER_GAIN] * eps)
+    return passive, d_beta
+
+
+@kernel(error_model='numpy')
+def force_range(p, rate, theta, at, z_hat, eps, sigma_1):
+    """
+    Return (low, high): the forces (14) can command over the next sample, v in [0, v_max].
+
+    The inputs as :func:`inverse_update`'s; (-inf, inf) when one is not finite (no limit is
+    known then), and for a range that overflows.
+    """
+    if not (np.isfinite(rate) and np.isfinite(z_hat) and np.isfinite(eps)
+            and np.isfinite(sigma_1) and all_finite(theta, at, at + 5)):
+        return -np.inf, np.inf
+    passive, d_beta = _identified_model(p, rate, theta, at, z_hat, eps, sigma_1)
+    span = d_beta * p[_V_MAX]
+    low, high = passive + min(span, 0.0), passive + max(span, 0.0)
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return -np.inf, np.inf
+    return low, high
 
 
 @kernel(error_model='numpy')
@@ -43,10 +77,7 @@ def inverse_update(state, p, force_command, rate, theta, at, z_hat, eps, sigma_1
             and np.isfinite(eps) and all_finite(theta, at, at + 5)):
         state[_REJECTED] += 1.0
         return state[_VOLTAGE]
-    beta = theta[at + 1] * z_hat + theta[at + 4] * rate
-    d_beta = beta if abs(beta) > p[_DELTA] else p[_DELTA]
-    passive = (theta[at] * z_hat - theta[at + 2] * abs(rate) * z_hat + theta[at + 3] * rate
-               - sigma_1 * p[_OBSERVER_GAIN] * eps)
+    passive, d_beta = _identified_model(p, rate, theta, at, z_hat, eps, sigma_1)
     v_c = (force_command - passive) / d_beta
     if not np.isfinite(v_c):
         # overflow of huge-but-finite inputs (or a non-finite sigma_2): hold, as for NaN
@@ -86,6 +117,7 @@ class InverseVoltageController:
         inverse_update(self._state.copy(), self._params, 0.0, 0.0, np.zeros(5), 0, 0.0, 0.0,
                        0.0)
         voltage_command(self._state)
+        force_range(self._params, 0.0, np.zeros(5), 0, 0.0, 0.0, 0.0)
         sigma_1_hat(0.0, 0.0)                   # estimate.sigma_1 of the first update
 
     def reset(self):
@@ -100,6 +132,13 @@ class InverseVoltageController:
         return float(voltage_command(self._state))
 
     rejected = state_value(_REJECTED, int, 'Return the number of rejected inputs.')
+
+    def force_range(self, measurement, estimate):
+        """Return (low, high) N: the forces :meth:`update` can command now (module doc)."""
+        low, high = force_range(self._params, float(measurement.stroke_rate),
+                                np.ascontiguousarray(estimate.theta, dtype=float), 0,
+                                float(estimate.z_hat), float(estimate.epsilon), estimate.sigma_1)
+        return float(low), float(high)
 
     def update(self, force_command, measurement, estimate):
         """Return v in [0, v_max] for f_c given the sample and the identifier's estimate."""

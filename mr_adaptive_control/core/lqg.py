@@ -291,6 +291,9 @@ class LQGForceCommand:
     is left untouched (the next valid sample predicts across the gap).
     """
 
+    #: the law does not read the damper's force range (``core.adaptive``)
+    uses_force_range = False
+
     def __init__(self, structure, dt=1e-3, acc_weight=DEFAULT_ACC_WEIGHT,
                  force_weight=DEFAULT_FORCE_WEIGHT, drift_weight=0.0, measured_floors=(1, 2),
                  process_noise_std=DEFAULT_PROCESS_NOISE_STD,

@@ -20,6 +20,15 @@ f = f_c. Modifications (documented parameters; set them to zero/None for the pap
   theta_S_hat does not wind up on what the damper could not deliver.
 * sigma-modification (leakage) ``leakage`` (1/s) pulling theta_S_hat towards ``theta_prior``.
 * Projection onto the box [theta_min, theta_max] after each step (use +-inf to disable).
+* The damper's limits (``command_limit``, ``anti_windup``; off by default, the paper-literal
+  law). In the fully adaptive loop the identified damper (the identifier's estimate and the
+  inverse (14), :func:`inverse.force_range`) can give only forces in [low, high] over the next
+  sample. ``command_limit`` clips f_c into that range: the command then says what the damper
+  is asked for; the voltage is the same (the inverse clips v into [0, v_max], which is the
+  same range), and the augmented error keeps seeing the law's own f_c. ``anti_windup`` holds
+  theta_S_hat (no step of (23)) while the law's f_c is beyond the range and (23) would move
+  it further out (the error's sign, since f_c rises by dt phi^T P phi e): conditional
+  adaptation, which stops theta_S_hat adapting towards forces the damper cannot produce.
 
 ``kappa`` carries units of N*s/m; the appendix's condition kappa > 3/2 holds in its
 normalisation only: a warning is issued below it (it is practically no feedback here).
@@ -65,12 +74,13 @@ def structure_theta(structure):
 # Layout of the controller's state vector, whose last entries are the scratch of one update
 # (the next theta_S_hat and phi_S, kept apart until the update is known finite; they hold
 # nothing between samples), and of its parameter vector (0 stands for an option that is off).
-(_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED, _THETA_NEXT, _PHI_NEXT) = (
-    0, 5, 6, 7, 8, 9, 14, 15, 20)
-_STATE_SIZE = 25
+# _FORCE_COMMAND is the f_c sent, _COMMAND the law's own (before command_limit).
+(_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED, _COMMAND, _THETA_NEXT,
+ _PHI_NEXT) = (0, 5, 6, 7, 8, 9, 14, 15, 16, 21)
+_STATE_SIZE = 26
 (_OMEGA, _ZETA, _KAPPA, _GAIN, _DT, _LEAKAGE, _PRIOR, _LOW, _HIGH, _M1_NOMINAL, _FORCE_LIMIT,
- _Q_DECAY, _Q_INPUT, _E_DECAY, _E_INPUT) = (
-    0, 1, 2, 3, 28, 29, 30, 35, 40, 45, 46, 47, 48, 49, 50)
+ _Q_DECAY, _Q_INPUT, _E_DECAY, _E_INPUT, _COMMAND_LIMIT, _ANTI_WINDUP) = (
+    0, 1, 2, 3, 28, 29, 30, 35, 40, 45, 46, 47, 48, 49, 50, 51, 52)
 #: Names of :func:`reference_telemetry`'s values, in order.
 TELEMETRY_NAMES = ('xi_1', 'force_command', *THETA_S_NAMES)
 
@@ -94,13 +104,15 @@ def _adapt(state, p, error):
 
 
 @kernel(error_model='numpy')
-def reference_update(state, p, sample):
+def reference_update(state, p, sample, low, high):
     """
     Return f_c (N) for the sample at t_k and adapt theta_S_hat over [t_k, t_k+1], in place.
 
-    Eqs. (18), (26), (23) with the augmented error, leakage, projection and force limit of the
-    module doc. A non-finite sample, or one whose update overflows, is rejected (counted) and
-    the last f_c returned, the state untouched (but for the scratch).
+    Eqs. (18), (26), (23) with the augmented error, leakage, projection, force limit and the
+    damper's limits of the module doc: [low, high] (N) is the force range the damper can give
+    over the next sample ((-inf, inf) when unknown; read only by the options that use it). A
+    non-finite sample, or one whose update overflows, is rejected (counted) and the last f_c
+    returned, the state untouched (but for the scratch).
     """
     if not finite_sample(sample):
         state[_REJECTED] += 1.0
@@ -115,7 +127,7 @@ def reference_update(state, p, sample):
     if p[_M1_NOMINAL] > 0.0:
         # The delivered force of sample k answers the command of sample k-1.
         deficiency_error = (p[_E_DECAY] * deficiency_error
-                            - p[_E_INPUT] * (sample[SAMPLE_FORCE] - state[_FORCE_COMMAND]))
+                            - p[_E_INPUT] * (sample[SAMPLE_FORCE] - state[_COMMAND]))
     xi = v1 + q                                                       # (18)
     phi = _PHI_NEXT
     state[phi] = x1
@@ -129,7 +141,16 @@ def reference_update(state, p, sample):
     fc = p[_KAPPA] * xi - phi_theta                                   # (26)
     if p[_FORCE_LIMIT] > 0.0:
         fc = min(max(fc, -p[_FORCE_LIMIT]), p[_FORCE_LIMIT])
-    _adapt(state, p, xi - deficiency_error)
+    command = fc
+    if p[_COMMAND_LIMIT] > 0.0:
+        fc = min(max(fc, low), high)
+    error = xi - deficiency_error
+    if p[_ANTI_WINDUP] > 0.0 and ((command > high and error > 0.0)
+                                  or (command < low and error < 0.0)):
+        for i in range(5):
+            state[_THETA_NEXT + i] = state[_THETA + i]
+    else:
+        _adapt(state, p, error)
     q = p[_Q_DECAY] * q + p[_Q_INPUT] * (w2 * x1 + sample[SAMPLE_GROUND])
     if not (np.isfinite(fc) and np.isfinite(q) and np.isfinite(deficiency_error)
             and all_finite(state, _THETA_NEXT, _THETA_NEXT + 5)):
@@ -142,6 +163,7 @@ def reference_update(state, p, sample):
     state[_DEFICIENCY] = deficiency_error
     state[_XI] = xi
     state[_FORCE_COMMAND] = fc
+    state[_COMMAND] = command
     return fc
 
 
@@ -163,7 +185,8 @@ class AdaptiveReferenceController:
     theta_S_hat (the paper's zeros by default); ``theta_min``/``theta_max`` projection box
     (default [0, 2 theta] of the paper's nominal structure, sign-wise); ``leakage`` >= 0
     (1/s); ``theta_prior`` leakage target; ``m1_nominal`` (kg) for the augmented error
-    (0: off); ``force_limit`` (N): |f_c| is clipped to it (0: no clip). The defaults are the
+    (0: off); ``force_limit`` (N): |f_c| is clipped to it (0: no clip); ``command_limit`` and
+    ``anti_windup`` (bool) the damper's limits of the module doc. The defaults are the
     project's one documented parameter set; 0 switches an option off because a ROS parameter
     cannot be None.
     """
@@ -171,7 +194,8 @@ class AdaptiveReferenceController:
     def __init__(self, dt, omega=0.5, zeta=0.7, kappa=1.0e4,
                  gain=(1.0e11, 1.0e11, 1.0e5, 1.0e5, 1.0e5), theta_0=(0.0,) * 5,
                  theta_min=DEFAULT_THETA_MIN, theta_max=DEFAULT_THETA_MAX, leakage=1.0,
-                 theta_prior=(0.0,) * 5, m1_nominal=PAPER_THETA_S[4], force_limit=0.0):
+                 theta_prior=(0.0,) * 5, m1_nominal=PAPER_THETA_S[4], force_limit=0.0,
+                 command_limit=False, anti_windup=False):
         self.dt = check.positive('dt', dt)
         self.omega = check.positive('omega', omega)
         self.zeta = check.positive('zeta', zeta)
@@ -191,6 +215,8 @@ class AdaptiveReferenceController:
         self.theta_prior = check.finite_array('theta_prior', theta_prior, (5,))
         self.m1_nominal = check.non_negative('m1_nominal', m1_nominal) or None
         self.force_limit = check.non_negative('force_limit', force_limit) or None
+        self.command_limit = check.boolean('command_limit', command_limit)
+        self.anti_windup = check.boolean('anti_windup', anti_windup)
         a = 2.0 * self.zeta * self.omega
         q_decay = math.exp(-a * self.dt)
         e_decay = e_input = 0.0
@@ -201,11 +227,13 @@ class AdaptiveReferenceController:
         self._params = np.array([
             self.omega, self.zeta, self.kappa, *self.gain.ravel(), self.dt, self.leakage,
             *self.theta_prior, *self.theta_min, *self.theta_max, self.m1_nominal or 0.0,
-            self.force_limit or 0.0, q_decay, (1.0 - q_decay) / a, e_decay, e_input])
+            self.force_limit or 0.0, q_decay, (1.0 - q_decay) / a, e_decay, e_input,
+            float(self.command_limit), float(self.anti_windup)])
         self._state = np.zeros(_STATE_SIZE)
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
-        reference_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3))
+        reference_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3), -np.inf,
+                         np.inf)
         reference_telemetry(self._state, np.empty(len(TELEMETRY_NAMES)))
 
     def reset(self):
@@ -229,15 +257,23 @@ class AdaptiveReferenceController:
 
     rejected = state_value(_REJECTED, int, 'Return the number of rejected samples.')
 
-    def update(self, measurement):
+    @property
+    def uses_force_range(self):
+        """Return whether :meth:`update` reads the damper's force range (module doc)."""
+        return self.command_limit or self.anti_windup
+
+    def update(self, measurement, force_range=(-math.inf, math.inf)):
         """
         Return f_c (N) for the sample at t_k and adapt theta_S_hat over [t_k, t_k+1].
 
-        ``measurement.force`` (the delivered f at t_k) drives the augmented error when enabled.
-        A non-finite sample, or one so large that the update overflows, is rejected (counted in
+        ``measurement.force`` (the delivered f at t_k) drives the augmented error when enabled;
+        ``force_range`` (low, high) is what the damper can give (module doc). A non-finite
+        sample, or one so large that the update overflows, is rejected (counted in
         ``rejected``) and the last f_c held, the state untouched.
         """
-        return float(reference_update(self._state, self._params, measurement.vector))
+        low, high = force_range
+        return float(reference_update(self._state, self._params, measurement.vector,
+                                      float(low), float(high)))
 
     def telemetry(self):
         """xi_1, f_c and theta_S_hat after the last update."""

@@ -25,6 +25,13 @@ def finite(name, value):
     return value
 
 
+def boolean(name, value):
+    """Return ``value`` as bool, or raise unless it is one (True/False, not 0/1 or 'yes')."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ConfigError(f'{name} must be true or false, got {value!r}')
+    return bool(value)
+
+
 def positive(name, value):
     """Return ``value`` as float, or raise unless it is finite and > 0."""
     value = finite(name, value)

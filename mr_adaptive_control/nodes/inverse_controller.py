@@ -44,17 +44,27 @@ class InverseControllerNode(SampleNode):
     def compute(self, k, meas, parts, held):
         """Return the voltage of sample k (else say what is wrong: fail-safe)."""
         fc = parts[_FC]
-        values = parts[_ESTIMATE][0]
-        if len(values) != _ESTIMATE_SIZE:
-            return (f'malformed {_ESTIMATE}: {len(values)} positions (wanted '
-                    f'{_ESTIMATE_SIZE})')
         if not math.isfinite(fc):
             return f'non-finite value in {_FC}'
-        if not all(map(math.isfinite, values)):
-            return f'non-finite value in {_ESTIMATE}'
-        estimate = DamperEstimate.from_vector(np.array(values, dtype=float),
-                                              self.active_values['identifier.sigma_2'])
+        estimate = estimate_of(parts, self.active_values['identifier.sigma_2'])
+        if isinstance(estimate, str):
+            return estimate
         return (self.core.update(fc, meas, estimate),)
+
+
+def estimate_of(parts, sigma_2):
+    """
+    Return the DamperEstimate in a sample's ``parts``, or what is wrong with it (a phrase).
+
+    ``parts`` holds the /damper/estimate message; ``sigma_2`` is the identifier's known
+    viscous coefficient (assumption i), which the message does not carry.
+    """
+    values = parts[_ESTIMATE][0]
+    if len(values) != _ESTIMATE_SIZE:
+        return f'malformed {_ESTIMATE}: {len(values)} positions (wanted {_ESTIMATE_SIZE})'
+    if not all(map(math.isfinite, values)):
+        return f'non-finite value in {_ESTIMATE}'
+    return DamperEstimate.from_vector(np.array(values, dtype=float), sigma_2)
 
 
 def main(args=None):

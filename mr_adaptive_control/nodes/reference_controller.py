@@ -7,13 +7,17 @@ controller's telemetry (xi_1, theta_S_1..5, force_command) on ``/reference_contr
 both stamped t_k, while the node is active (a managed node: ``nodes/managed.py``). On a
 non-finite sample, or a non-finite f_c, it publishes f_c = NaN (and no state) so the inverse
 controller downstream falls to its fail-safe. It subscribes only to the sensor topics the
-force law reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``.
+force law reads: ``/structure/state``, ``/ground/acceleration`` and ``/damper/force``; with
+``reference.command_limit`` or ``reference.anti_windup`` also to ``/damper/estimate``, for the
+forces the identified damper can give (``core.inverse.force_range``, with the inverse's
+parameters, as ``core.adaptive.InverseControlLoop`` passes them offline).
 """
 
 import math
 
 from mr_adaptive_control import builders, cdr
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.nodes.inverse_controller import estimate_of
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import Output, positions, SampleNode
 
@@ -44,10 +48,18 @@ class ReferenceControllerNode(SampleNode):
     SCHEMA = 'reference_controller'
     STATE_TOPIC = T.REFERENCE_STATE
     SENSORS = (T.STRUCTURE_STATE, T.GROUND_ACCELERATION, T.DAMPER_FORCE)
+    #: the inverse (14) whose force range the force law reads, if it reads one
+    inverse = None
 
     def build(self, values):
-        """Return the AdaptiveReferenceController of the parameters."""
-        return builders.build_reference(values, T.SampleClock.from_rate(values['rate_hz']).dt)
+        """Return the AdaptiveReferenceController of the parameters (and the range's inverse)."""
+        core = builders.build_reference(values, T.SampleClock.from_rate(values['rate_hz']).dt)
+        self.inverse = builders.build_inverse(values) if core.uses_force_range else None
+        return core
+
+    def secondary_of(self, values):
+        """/damper/estimate when the force law reads the damper's force range."""
+        return (T.DAMPER_ESTIMATE,) if self.inverse is not None else ()
 
     def outputs_of(self, values):
         """f_c (NaN for an invalid sample) and the controller's state (nothing then)."""
@@ -58,7 +70,13 @@ class ReferenceControllerNode(SampleNode):
 
     def compute(self, k, meas, parts, held):
         """Return f_c and the telemetry of sample k (invalid if f_c is not finite)."""
-        fc = self.core.update(meas)
+        if self.inverse is None:
+            fc = self.core.update(meas)
+        else:
+            estimate = estimate_of(parts, self.active_values['identifier.sigma_2'])
+            if isinstance(estimate, str):
+                return estimate
+            fc = self.core.update(meas, self.inverse.force_range(meas, estimate))
         if not math.isfinite(fc):
             return None
         return float(fc), self.core.telemetry()

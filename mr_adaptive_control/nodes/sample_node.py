@@ -113,7 +113,8 @@ class SampleNode(ManagedNode):
 
     Subclasses give ``SCHEMA`` (their name in :data:`mr_adaptive_control.params.NODES`, also
     the default node name), ``SENSORS`` (the plant's sensor topics their algorithm reads;
-    default all five), ``SECONDARY`` (contract topics besides the plant's sensors), and
+    default all five), ``SECONDARY`` (contract topics besides the plant's sensors, or
+    ``secondary_of(values)`` when they depend on the parameters), and
     implement ``build(values)`` (returns the core objects, raising ConfigError),
     ``outputs_of(values)`` (the :class:`Output` s, in the order of compute's values; a
     ``/damper/voltage`` one, from :meth:`make_voltage_output`, gives the node the voltage fail-safe
@@ -167,6 +168,10 @@ class SampleNode(ManagedNode):
         """Return the node's :class:`Output` s for ``values``, in the order of compute's."""
         raise NotImplementedError
 
+    def secondary_of(self, values):
+        """Return the contract topics besides the sensors a sample needs (after build)."""
+        return self.SECONDARY
+
     def compute(self, k, meas, parts, held):
         """
         Return the output values of sample k (a tuple, one per :attr:`outputs`), or None.
@@ -204,7 +209,8 @@ class SampleNode(ManagedNode):
         if sensors and T.STRUCTURE_STATE not in sensors:
             sensors.insert(0, T.STRUCTURE_STATE)
         required = [t.name for t in sensors]
-        secondary = [t.name for t in self.SECONDARY]
+        extra = tuple(self.secondary_of(self.active_values))
+        secondary = [t.name for t in extra]
         if not required:
             required, secondary = secondary, []
         self.assembler = SampleAssembler(self.sample_clock, required, secondary,
@@ -224,7 +230,7 @@ class SampleNode(ManagedNode):
         if sensors and self.params['sensor_bundle']:
             self._subscribe_bundle([t.name for t in sensors])
             sensors = []
-        for topic in sensors + list(self.SECONDARY):
+        for topic in sensors + list(extra):
             self._subscribe(topic)
         self._run_sub = self.create_subscription(
             T.message_class(T.PLANT_RUNNING), T.node_name_of(T.PLANT_RUNNING), self._on_run,
