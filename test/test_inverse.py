@@ -197,3 +197,34 @@ def test_voltage_never_nan_for_bad_estimate(sigma_2, z, rate):
 def test_voltage_in_range_for_any_inputs(values, v_max, observer_gain):
     """ANY inputs (NaN/inf/huge in every field, sigma_2 too): v in [0, v_max], never NaN."""
     _check(values, v_max, observer_gain)
+
+
+@pytest.mark.parametrize('z,rate', [(1.0 / 1200, 0.2), (-1.0 / 1200, -0.05), (0.0, 0.0),
+                                    (-1.0 / 600, 0.3)])
+def test_force_range_is_what_the_inverse_can_command(z, rate):
+    """force_range's ends need v = 0 and v = v_max; inside it the inverse hits f_c exactly."""
+    inv = InverseVoltageController(v_max=TRUE.v_max, delta=10.0)
+    estimate, meas = _true_estimate(z), _sample(rate)
+    low, high = inv.force_range(meas, estimate)
+    assert low < high
+    ends = sorted((inv.update(low, meas, estimate), inv.update(high, meas, estimate)))
+    assert ends[0] == pytest.approx(0.0, abs=1e-9) and ends[1] == pytest.approx(TRUE.v_max)
+    beyond = (inv.update(low - 100.0, meas, estimate), inv.update(high + 100.0, meas, estimate))
+    assert sorted(beyond) == [0.0, TRUE.v_max]          # clipped: nothing more to give
+    beta = estimate.theta[1] * z + estimate.theta[4] * rate
+    if abs(beta) > inv.delta:
+        assert high - low == pytest.approx(abs(beta) * TRUE.v_max)
+        middle = 0.5 * (low + high)
+        assert _force(z, rate, inv.update(middle, meas, estimate)) == pytest.approx(
+            middle, rel=1e-9, abs=1e-6)
+    else:                                   # the dead band: delta stands for beta
+        assert high - low == pytest.approx(inv.delta * TRUE.v_max)
+
+
+def test_force_range_is_unbounded_for_a_non_finite_estimate():
+    """No limit is known from a non-finite input."""
+    inv = InverseVoltageController()
+    bad = _true_estimate(math.nan)
+    assert inv.force_range(_sample(0.1), bad) == (-math.inf, math.inf)
+    assert inv.force_range(_sample(math.inf), _true_estimate(0.0)) == (-math.inf, math.inf)
+

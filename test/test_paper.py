@@ -215,6 +215,46 @@ def test_fig11_tracking_better_than_lqg_but_command_not_smaller(el_centro_runs):
     assert adaptive['peak_force_command'] > lqg['peak_force_command']
 
 
+def test_fig11_holds_whole_with_the_damper_limits(el_centro_runs):
+    """
+    reference.command_limit: f_c is what the identified damper can give, at no cost.
+
+    Clipped into the forces (14) can command, the adaptive f_c peaks at 706 N on El Centro x5,
+    below LQG's (unlimited) 815 N, and the damper follows it (tracking 0.07 vs LQG's 1.26);
+    the voltage, hence the response, is the same to rounding. On the 30 s Kanai-Tajimi
+    record the command falls from 4.7 kN to 1.45 kN, within the damper's 2.45 kN
+    hysteretic force (the issue's ~2.4 kN). anti_windup, measured beside it: it lowers the
+    law's peak f_c on El Centro (796 N) but costs floors 2 and 3 ~10 % RMS acceleration, and
+    on Kanai-Tajimi the law still asks for 4.4 kN: what makes f_c large there is kappa xi_1,
+    not a wound-up theta_S_hat.
+    """
+    from mr_adaptive_control.bag.series import peak_scaled_difference
+    limit = {'reference.command_limit': True}
+    _, paper_law, paper = el_centro_runs['adaptive']
+    _, limited, capped = run_scenario('adaptive', dict(EL_CENTRO, **limit))
+    lqg = el_centro_runs['lqg'][2]
+    assert capped['peak_force_command'] < lqg['peak_force_command'] < paper['peak_force_command']
+    assert capped['force_tracking_nrmse'] < 0.1 * lqg['force_tracking_nrmse']
+    assert np.max(np.abs(limited.voltage - paper_law.voltage)) < 1e-9
+    assert np.max(peak_scaled_difference(paper_law.abs_acc, limited.abs_acc)) < 1e-9
+    capacity = ((PAPER_TRUE['sigma_a'] + PAPER_TRUE['sigma_0'] * 2.25)
+                / (PAPER_TRUE['sigma_0'] * PAPER_TRUE['a_0']))
+    assert capacity == pytest.approx(2450.0, rel=0.01)
+    kt = {'excitation': 'kanai-tajimi', 'excitation.time_scale': 1.0,
+          'excitation.delay': 0.0, 'control_start': 0.0}
+    _, _, kt_paper = run_scenario('adaptive', dict(kt), 30.0)
+    _, _, kt_capped = run_scenario('adaptive', dict(kt, **limit), 30.0)
+    assert kt_paper['peak_force_command'] > 1.5 * capacity
+    assert kt_capped['peak_force_command'] <= 1.1 * capacity
+    anti_windup = {'reference.anti_windup': True}
+    _, _, held = run_scenario('adaptive', dict(EL_CENTRO, **anti_windup))
+    assert held['peak_force_command'] < 0.8 * paper['peak_force_command']
+    for floor in (1, 2):
+        assert held['rms_abs_accel'][floor] > 1.05 * paper['rms_abs_accel'][floor]
+    _, _, kt_held = run_scenario('adaptive', dict(kt, **anti_windup), 30.0)
+    assert kt_held['peak_force_command'] > 1.5 * capacity
+
+
 @pytest.mark.slow
 def test_fig8_first_mode_peaks_suppressed_higher_modes_not():
     """

@@ -232,6 +232,51 @@ def test_force_limit_clips_command():
     assert ctl.update(_meas([0.0] * 3, [-1.0, 0.0, 0.0])) == -500.0
 
 
+def test_command_limit_clips_into_the_damper_range_and_adapts_as_without():
+    """command_limit: f_c in [low, high]; theta_S_hat and the augmented error as without it."""
+    sample = _meas([0.01, 0.02, 0.0], [0.3, -0.1, 0.0], 1.0, force=50.0)
+    free = AdaptiveReferenceController(1e-3)
+    limited = AdaptiveReferenceController(1e-3, command_limit=True)
+    assert limited.uses_force_range and not free.uses_force_range
+    for step in range(6):
+        fc = free.update(sample)
+        assert fc > 100.0
+        low, high = [(-20.0, 100.0), (fc + 1.0, fc + 2.0), (-math.inf, math.inf)][step % 3]
+        assert limited.update(sample, (low, high)) == min(max(fc, low), high)
+        np.testing.assert_array_equal(limited.theta, free.theta)
+        assert limited.deficiency_error == free.deficiency_error
+
+
+def test_force_range_is_ignored_without_the_options():
+    """The paper-literal law reads no range: a narrow one changes nothing."""
+    sample = _meas([0.01, 0.02, 0.0], [0.3, -0.1, 0.0], 1.0, force=50.0)
+    a, b = AdaptiveReferenceController(1e-3), AdaptiveReferenceController(1e-3)
+    assert a.update(sample) == b.update(sample, (-1.0, 1.0))
+    np.testing.assert_array_equal(a.theta, b.theta)
+
+
+@pytest.mark.parametrize('x1,xd1,theta_1,low,high,held', [
+    (0.0, 0.3, 0.0, -20.0, 100.0, True),        # f_c above high, (23) would raise it: held
+    (0.0, -0.3, 0.0, -100.0, 20.0, True),       # below low, (23) would lower it: held
+    (0.0, 0.3, 0.0, -1e6, 1e6, False),          # inside the range: adapts
+    (0.01, -0.1, -1e6, -20.0, 100.0, False)])   # f_c = 9 kN above high, (23) lowers it
+def test_anti_windup_holds_theta_only_while_the_command_is_pushed_out_of_range(
+        x1, xd1, theta_1, low, high, held):
+    """anti_windup: no step of (23) while f_c is beyond the range and (23) pushes further."""
+    sample = _meas([x1, 0.0, 0.0], [xd1, 0.0, 0.0], 0.0)
+    theta_0 = (theta_1, 0.0, 0.0, 0.0, 0.0)
+    free = AdaptiveReferenceController(1e-3, theta_0=theta_0, **LITERAL)
+    guarded = AdaptiveReferenceController(1e-3, theta_0=theta_0, anti_windup=True, **LITERAL)
+    fc = free.update(sample)
+    assert guarded.update(sample, (low, high)) == fc          # the command itself is not clipped
+    assert (low <= fc <= high) == (high == 1e6)               # only the third case is inside
+    if held:
+        np.testing.assert_array_equal(guarded.theta, theta_0)
+    else:
+        np.testing.assert_array_equal(guarded.theta, free.theta)
+        assert np.any(free.theta != theta_0)
+
+
 @pytest.mark.parametrize('field', ['x', 'xd', 'ground_acc', 'force', 't'])
 def test_non_finite_sample_holds_output(field):
     """NaN/inf in any field: last f_c returned, no state touched, counted."""
