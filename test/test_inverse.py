@@ -227,4 +227,3 @@ def test_force_range_is_unbounded_for_a_non_finite_estimate():
     bad = _true_estimate(math.nan)
     assert inv.force_range(_sample(0.1), bad) == (-math.inf, math.inf)
     assert inv.force_range(_sample(math.inf), _true_estimate(0.0)) == (-math.inf, math.inf)
-
