@@ -21,7 +21,7 @@ from mr_adaptive_control.study.runs import execute
 #: Tasks submitted per worker thread at a time: enough to keep every worker busy.
 IN_FLIGHT_PER_WORKER = 4
 #: Runs per task at most: Dask costs its client and scheduler ~5 ms of CPU per task, a 30 s
-#: adaptive run ~130 ms of a worker's; 8 runs a task make that 0.6 ms a run.
+#: adaptive run 30-50 ms of a worker's; 8 runs a task make that 0.6 ms a run.
 MAX_RUNS_PER_TASK = 8
 #: Tasks per worker thread at least (when there are runs enough), for the load balance.
 TASKS_PER_THREAD = 8
