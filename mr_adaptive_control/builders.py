@@ -132,9 +132,9 @@ def build_reference(values, dt):
         return warmed_up(AdaptiveReferenceController(dt, **keywords))
 
 
-def build_inverse(values):
+def build_inverse(values, dt):
     """Return the core InverseVoltageController."""
     with named('inverse'):
         return InverseVoltageController(values['v_max'],
-                                        fail_safe_voltage=values['fail_safe_voltage'],
+                                        fail_safe_voltage=values['fail_safe_voltage'], dt=dt,
                                         **params.prefixed(values, 'inverse'))

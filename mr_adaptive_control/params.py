@@ -373,6 +373,9 @@ PARAMETERS = _rows(
           1e-12, 1e12, change='live'),
     Param('inverse.observer_gain', 0.0, 'm/(N s)', "observer gain L of (9), the identifier's",
           0.0, 1e3, change='live'),
+    Param('inverse.voltage_filter', 0.0, 's', 'time constant of a first-order lag on the '
+          'voltage sent (0: off); smooths the switching sensor noise causes', 0.0, 10.0,
+          change='live'),
     # -- the LQG baseline
     Param('lqg.acc_weight', 1.0, '(m/s^2)^-2', 'weight of the absolute floor accelerations',
           1e-12, 1e12, change='live'),

@@ -79,7 +79,7 @@ def build(strategy, values, dt, record=None):
         _, clipped = builders.build_lqg(values, dt)
         return plant, clipped
     identifier = builders.build_identifier(values, dt)
-    inverse = builders.build_inverse(values)
+    inverse = builders.build_inverse(values, dt)
     if strategy == 'lqg':
         force_law, _ = builders.build_lqg(values, dt)
     else:

@@ -100,12 +100,13 @@ def test_options_same_both_ways():
     _assert_same_runs(plant, controller)
 
 
-@pytest.mark.parametrize('options', [{'reference.command_limit': True},
+@pytest.mark.parametrize('options', [{'inverse.voltage_filter': 0.02},
+                                     {'reference.command_limit': True},
                                      {'reference.anti_windup': True},
                                      {'reference.command_limit': True,
                                       'reference.anti_windup': True}])
 def test_damper_limits_of_the_reference_same_both_ways(options):
-    """The force range of the inverse reaches the reference law alike in both loops."""
+    """The voltage lag, and the inverse's force range for the reference law, alike both ways."""
     _assert_same_runs(*_build('adaptive', **options))
 
 

@@ -227,3 +227,24 @@ def test_force_range_is_unbounded_for_a_non_finite_estimate():
     bad = _true_estimate(math.nan)
     assert inv.force_range(_sample(0.1), bad) == (-math.inf, math.inf)
     assert inv.force_range(_sample(math.inf), _true_estimate(0.0)) == (-math.inf, math.inf)
+
+
+def test_voltage_filter_lags_the_clipped_voltage():
+    """voltage_filter tau: v_k = e^(-dt/tau) v_k-1 + (1 - e^(-dt/tau)) clip(v_c); 0: none."""
+    plain = InverseVoltageController(v_max=TRUE.v_max)
+    lagged = InverseVoltageController(v_max=TRUE.v_max, voltage_filter=0.02, dt=1e-3,
+                                      fail_safe_voltage=0.5)
+    decay = math.exp(-1e-3 / 0.02)
+    estimate, meas = _true_estimate(1.0 / 1200), _sample(0.2)
+    expected = 0.5
+    for fc in (2000.0, 2000.0, -500.0, 300.0, 1e6):
+        target = plain.update(fc, meas, estimate)
+        expected = decay * expected + (1.0 - decay) * target
+        assert lagged.update(fc, meas, estimate) == pytest.approx(expected, rel=1e-12)
+        assert 0.0 <= lagged.voltage <= TRUE.v_max
+    assert lagged.voltage_unclipped == plain.voltage_unclipped
+    held = lagged.voltage
+    assert lagged.update(math.nan, meas, estimate) == held      # a rejected input holds it
+    with pytest.raises(ConfigError, match='voltage_filter'):
+        InverseVoltageController(voltage_filter=-1.0)
+

@@ -17,11 +17,19 @@ dead band |beta| <= delta (no division by a vanishing gain), and v is clipped to
 The compiled kernel :func:`inverse_update` holds this math, for the class and for the compiled
 closed loop (:mod:`compiled`) alike.
 
+With ``voltage_filter`` tau > 0 the voltage sent is that clipped v low-pass filtered,
+v_k = e^(-dt/tau) v_k-1 + (1 - e^(-dt/tau)) v (a first-order lag, exact for v held over a
+sample): noisy stroke rates and forces make (14) switch between 0 and Vmax from sample to
+sample, and each switch is a force step on floor 1; the lag smooths them, at a cost in the
+noise-free response (the README's noise rows; 0, the default, is the paper's law).
+
 Read the other way, the same model gives the forces the inverse can command over the next
 sample, f = passive + d_beta v for v in [0, Vmax] (:func:`force_range`): what the identified
 damper can produce at the current state, which a force law may respect (the reference
 controller's ``command_limit`` and ``anti_windup``).
 """
+
+import math
 
 import numpy as np
 
@@ -32,7 +40,7 @@ from mr_adaptive_control.core.signals import all_finite
 
 # Layout of the state vector (voltage, unclipped v_c, rejected count) and of the parameters.
 _VOLTAGE, _UNCLIPPED, _REJECTED = range(3)
-_V_MAX, _DELTA, _OBSERVER_GAIN = range(3)
+_V_MAX, _DELTA, _OBSERVER_GAIN, _FILTER_DECAY = range(4)
 
 
 @kernel(inline='always')
@@ -84,8 +92,12 @@ def inverse_update(state, p, force_command, rate, theta, at, z_hat, eps, sigma_1
         state[_REJECTED] += 1.0
         return state[_VOLTAGE]
     state[_UNCLIPPED] = v_c
-    state[_VOLTAGE] = min(max(v_c, 0.0), p[_V_MAX])
-    return state[_VOLTAGE]
+    voltage = min(max(v_c, 0.0), p[_V_MAX])
+    decay = p[_FILTER_DECAY]
+    if decay > 0.0:
+        voltage = decay * state[_VOLTAGE] + (1.0 - decay) * voltage
+    state[_VOLTAGE] = voltage
+    return voltage
 
 
 @kernel
@@ -100,17 +112,22 @@ class InverseVoltageController:
 
     ``v_max`` (V) > 0, dead band ``delta`` > 0 (N/V: the unit of beta), ``observer_gain`` L of
     (9) (the identifier's), ``fail_safe_voltage`` in [0, v_max] used until a first valid
-    sample. A non-finite input, or one so large that v_c overflows, is rejected (counted in
+    sample (the filter starts from it), ``voltage_filter`` tau >= 0 (s; 0: off) and the sample
+    time ``dt`` (s) of the module doc's voltage lag. A non-finite input, or one so large that v_c overflows, is rejected (counted in
     ``rejected``) and the last voltage held.
     """
 
-    def __init__(self, v_max=2.25, delta=10.0, observer_gain=0.0, fail_safe_voltage=0.0):
+    def __init__(self, v_max=2.25, delta=10.0, observer_gain=0.0, fail_safe_voltage=0.0,
+                 voltage_filter=0.0, dt=1e-3):
         self.v_max = check.positive('v_max', v_max)
         self.delta = check.positive('delta', delta)
         self.observer_gain = check.non_negative('observer_gain', observer_gain)
         self.fail_safe_voltage = check.in_range('fail_safe_voltage', fail_safe_voltage, 0.0,
                                                 self.v_max)
-        self._params = np.array([self.v_max, self.delta, self.observer_gain])
+        self.voltage_filter = check.non_negative('voltage_filter', voltage_filter)
+        self.dt = check.positive('dt', dt)
+        decay = math.exp(-self.dt / self.voltage_filter) if self.voltage_filter > 0.0 else 0.0
+        self._params = np.array([self.v_max, self.delta, self.observer_gain, decay])
         self._state = np.zeros(3)
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run

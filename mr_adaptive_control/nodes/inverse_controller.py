@@ -35,7 +35,7 @@ class InverseControllerNode(SampleNode):
 
     def build(self, values):
         """Return the InverseVoltageController of the parameters."""
-        return builders.build_inverse(values)
+        return builders.build_inverse(values, T.SampleClock.from_rate(values['rate_hz']).dt)
 
     def outputs_of(self, values):
         """/damper/voltage."""

@@ -53,8 +53,9 @@ class ReferenceControllerNode(SampleNode):
 
     def build(self, values):
         """Return the AdaptiveReferenceController of the parameters (and the range's inverse)."""
-        core = builders.build_reference(values, T.SampleClock.from_rate(values['rate_hz']).dt)
-        self.inverse = builders.build_inverse(values) if core.uses_force_range else None
+        dt = T.SampleClock.from_rate(values['rate_hz']).dt
+        core = builders.build_reference(values, dt)
+        self.inverse = builders.build_inverse(values, dt) if core.uses_force_range else None
         return core
 
     def secondary_of(self, values):
