@@ -247,4 +247,3 @@ def test_voltage_filter_lags_the_clipped_voltage():
     assert lagged.update(math.nan, meas, estimate) == held      # a rejected input holds it
     with pytest.raises(ConfigError, match='voltage_filter'):
         InverseVoltageController(voltage_filter=-1.0)
-

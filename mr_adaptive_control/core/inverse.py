@@ -113,8 +113,8 @@ class InverseVoltageController:
     ``v_max`` (V) > 0, dead band ``delta`` > 0 (N/V: the unit of beta), ``observer_gain`` L of
     (9) (the identifier's), ``fail_safe_voltage`` in [0, v_max] used until a first valid
     sample (the filter starts from it), ``voltage_filter`` tau >= 0 (s; 0: off) and the sample
-    time ``dt`` (s) of the module doc's voltage lag. A non-finite input, or one so large that v_c overflows, is rejected (counted in
-    ``rejected``) and the last voltage held.
+    time ``dt`` (s) of the module doc's voltage lag. A non-finite input, or one so large that
+    v_c overflows, is rejected (counted in ``rejected``) and the last voltage held.
     """
 
     def __init__(self, v_max=2.25, delta=10.0, observer_gain=0.0, fail_safe_voltage=0.0,
