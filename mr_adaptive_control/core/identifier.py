@@ -50,7 +50,9 @@ Safeguards the paper leaves implicit (all documented parameters):
 
 One sample's math is the compiled kernel :func:`identifier_update`, on a flat state vector
 that the class's attributes read; :meth:`AdaptiveIdentifier.update` and the compiled closed
-loop (:mod:`compiled`) both call it.
+loop (:mod:`compiled`) both call it. The module is longer than the other laws' because (8)-(13)
+and (9) with their safeguards are one update on one state layout, and the kernels, that
+layout and the class reading it stay together.
 """
 
 from dataclasses import dataclass
