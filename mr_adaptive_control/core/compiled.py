@@ -8,8 +8,15 @@ the very kernels the classes' methods call (the plant's ``_measure`` and ``_step
 ``inverse_update`` and the telemetry writers), on the objects' own state vectors. So both loops
 give the same numbers, bit for bit, and leave the plant and the controller in the same state.
 
-It covers a plant without sensor noise, with a perfect :class:`VoltageLink` and a ground motion
-sampled on its grid, driven by the controllers of ``strategies.py``: :class:`ConstantVoltage`,
+Sensor noise and a faulty :class:`VoltageLink` are drawn up front, before the loop, from their
+own generators (:meth:`SensorNoise.draw`, :meth:`VoltageLink.draw_drops`): the same numbers in
+the same order as the Python loop draws them sample by sample, and the generators end in the
+same state. The controller sees the noisy sample (the stroke and its rate recomputed from the
+noisy x and x' as :meth:`Plant.measure` does), the histories keep the true one; the link's
+delay line runs in the loop and its contents, held command and drop count are written back.
+
+It covers a plant with a ground motion sampled on its grid (with any sensor noise and link),
+driven by the controllers of ``strategies.py``: :class:`ConstantVoltage`,
 :class:`ClippedOptimalController` on an :class:`LQGForceCommand`, and
 :class:`InverseControlLoop` of an :class:`AdaptiveIdentifier`, an
 :class:`InverseVoltageController` and an :class:`AdaptiveReferenceController` or
@@ -30,7 +37,7 @@ from mr_adaptive_control.core.jit import kernel
 from mr_adaptive_control.core.lqg import (clipped_voltage, ClippedOptimalController,
                                           lqg_telemetry, LQG_TELEMETRY_NAMES, lqg_update,
                                           LQGForceCommand)
-from mr_adaptive_control.core.plant import _measure, _step, ground_sample
+from mr_adaptive_control.core.plant import _layout, _measure, _step, ground_sample
 from mr_adaptive_control.core.reference import (AdaptiveReferenceController, reference_telemetry,
                                                 reference_update, TELEMETRY_NAMES)
 from mr_adaptive_control.core.signals import (ConstantVoltage, SAMPLE_FORCE, SAMPLE_GROUND,
@@ -58,25 +65,85 @@ def _force_law(kind, state, p, sample, low, high, telemetry):
     return fc
 
 
+@kernel(inline='always')
+def _noisy_sample(model, sample, bias, noisy, noise, j, seen):
+    """
+    Write the sample the controller sees into ``seen``: ``sample`` as :meth:`Plant.measure`
+    makes it noisy.
+
+    The channels' entries get their bias, then those in ``noisy`` row j of ``noise``; the
+    stroke and its rate are -gamma^T x and -gamma^T x' of the noisy x, x' (summed from 0.0 in
+    index order, as numpy's dot of the structure's methods).
+    """
+    n, _, _, _, _, _, gamma, _ = _layout(model)
+    for i in range(sample.size):
+        seen[i] = sample[i]
+    seen[SAMPLE_GROUND] += bias[SAMPLE_GROUND]
+    seen[SAMPLE_FORCE] += bias[SAMPLE_FORCE]
+    for i in range(SAMPLE_X, sample.size):
+        seen[i] += bias[i]
+    for c in range(noisy.size):
+        seen[noisy[c]] += noise[j, c]
+    stroke = 0.0
+    rate = 0.0
+    for i in range(n):
+        stroke += model[gamma + i] * seen[SAMPLE_X + i]
+        rate += model[gamma + i] * seen[SAMPLE_X + n + i]
+    seen[SAMPLE_STROKE] = -stroke
+    seen[SAMPLE_RATE] = -rate
+
+
+@kernel(inline='always')
+def _transmit(voltage, lost, line, in_line, link_state):
+    """
+    :meth:`VoltageLink.transmit` on arrays; return the command the damper acts on now.
+
+    ``line`` holds the commands in transit, oldest first, ``in_line`` whether each is one
+    (False: lost); ``link_state`` is [held command, commands lost], updated in place.
+    """
+    if lost:
+        link_state[1] += 1.0
+    if line.size:
+        arrived, present = line[0], in_line[0]
+        for i in range(line.size - 1):
+            line[i] = line[i + 1]
+            in_line[i] = in_line[i + 1]
+        line[-1] = voltage
+        in_line[-1] = not lost
+    else:
+        arrived, present = voltage, not lost
+    if present:
+        link_state[0] = arrived
+    return link_state[0]
+
+
 @kernel
-def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage, start, law,
-                 force_law, constant, identifier, force_state, force_params, out_state,
-                 out_params, x, xd, abs_acc, scalars, applied, telemetry):
+def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage, start,
+                 sensors, link, law, force_law, constant, identifier, force_state,
+                 force_params, out_state, out_params, x, xd, abs_acc, scalars, applied,
+                 telemetry):
     """
     Run ``applied.size`` samples from sample ``start``, in place on the states.
 
     The plant: its damper's model id, its model vector (see :mod:`plant`), ``settings`` (dt,
     substeps, control_start, fail-safe voltage, v_max), its state s, d, energy and step
-    scratch ``work``, and ``voltage``, the one applied before the first sample. The
-    controller: ``law`` (with ``constant`` its voltage or v_max), ``force_law``, and the
-    (state, parameters) vectors of the identifier, the force law and the voltage law. Row j
-    of x, xd, abs_acc, scalars (x''_g, f, stroke, stroke rate) and applied, and column j of
-    telemetry, receive sample start + j. Return (last applied voltage, rejected voltages).
+    scratch ``work``, and ``voltage``, the one applied before the first sample. ``sensors``:
+    (whether noisy, bias, noisy entries, noise) as :meth:`SensorNoise.draw` returns them;
+    ``link``: (whether faulty, lost per sample, line, in_line, link_state) of
+    :func:`_transmit`. The controller: ``law`` (with ``constant`` its voltage or v_max),
+    ``force_law``, and the (state, parameters) vectors of the identifier, the force law and
+    the voltage law. Row j of x, xd, abs_acc, scalars (x''_g, f, stroke, stroke rate) and
+    applied, and column j of telemetry, receive sample start + j (the true response). Return
+    (last applied voltage, rejected voltages).
     """
     dt, substeps, control_start, fail_safe, v_max = settings
     ident_state, ident_params = identifier
+    noisy_sensors, bias, noisy, noise = sensors
+    faulty, lost, line, in_line, link_state = link
     n = s.size // 2
     sample = np.empty(SAMPLE_X + 3 * n)
+    # what the controller sees: the sample itself, or its noisy copy
+    seen = np.empty(sample.size) if noisy_sensors else sample
     row = np.empty(telemetry.shape[0])
     # the inverse loop's telemetry: the force law's, the identifier's, then v_c
     width = row.size - len(ESTIMATE_FIELDS) - 1
@@ -85,22 +152,24 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
         k = start + j
         ag = ground_sample(ground, k)
         _measure(model_id, model, s, d, voltage, k * dt, ag, sample, work)
+        if noisy_sensors:
+            _noisy_sample(model, sample, bias, noisy, noise, j, seen)
         if law == CONSTANT:
             command = constant
         elif law == CLIPPED:
-            fc = _force_law(LQG, force_state, force_params, sample, -np.inf, np.inf, row)
-            command = clipped_voltage(fc, sample, constant)
+            fc = _force_law(LQG, force_state, force_params, seen, -np.inf, np.inf, row)
+            command = clipped_voltage(fc, seen, constant)
             out_state[0] = command
             row[-1] = command
         else:
-            identifier_update(ident_state, ident_params, sample)
+            identifier_update(ident_state, ident_params, seen)
             theta_at, z_hat, eps, sigma_1 = identifier_estimate(ident_state)
-            low, high = force_range(out_params, sample[SAMPLE_RATE], ident_state, theta_at,
+            low, high = force_range(out_params, seen[SAMPLE_RATE], ident_state, theta_at,
                                     z_hat, eps, sigma_1)
             # the force law writes row[:width], the identifier row[width:-1]
-            fc = _force_law(force_law, force_state, force_params, sample, low, high, row)
+            fc = _force_law(force_law, force_state, force_params, seen, low, high, row)
             identifier_telemetry(ident_state, row, width)
-            command = inverse_update(out_state, out_params, fc, sample[SAMPLE_RATE],
+            command = inverse_update(out_state, out_params, fc, seen[SAMPLE_RATE],
                                      ident_state, theta_at, z_hat, eps, sigma_1)
             row[-1] = voltage_command(out_state)
         for i in range(row.size):
@@ -113,6 +182,8 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
         scalars[j, 1] = sample[SAMPLE_FORCE]
         scalars[j, 2] = sample[SAMPLE_STROKE]
         scalars[j, 3] = sample[SAMPLE_RATE]
+        if faulty:
+            command = _transmit(command, lost[j], line, in_line, link_state)
         voltage, bad = _step(model_id, model, s, d, energy, work, dt, substeps, control_start,
                              fail_safe, v_max, k, command, ag, ground_sample(ground, k + 1))
         rejected += bad
@@ -151,13 +222,15 @@ def loop_for(plant, controller):
     Return a function of ``steps`` that runs the compiled loop, or None if it does not apply.
 
     The function runs from the plant's and the controller's current state, leaves both as the
-    runner's Python loop would, and returns the histories (t, x, xd, abs_acc, scalars, voltage)
-    as that loop builds them and the telemetry as {name: history}, the names in the order of
-    ``controller.telemetry()``.
+    runner's Python loop would (the plant's sensor noise and link included: their generators
+    advanced by the same draws, the link's line, held command and drop count), and returns
+    the histories (t, x, xd, abs_acc, scalars, voltage) as that loop builds them and the
+    telemetry as {name: history}, the names in the order of ``controller.telemetry()``.
+    None: a ground motion the plant cannot sample on its grid (one without ``time``), or a
+    controller the module doc does not list.
     """
     arrays = _controller_arrays(controller)
-    if (arrays is None or plant.noise.active or not plant.link.perfect
-            or plant._ground_samples is None):
+    if arrays is None or plant._ground_samples is None:
         return None
     law, force_law, constant, width, identifier, (force_state, force_params), out = arrays
     names = list(controller.telemetry())
@@ -172,14 +245,25 @@ def loop_for(plant, controller):
         scalars, voltage = np.empty((steps, 4)), np.empty(steps)
         telemetry = np.empty((width, steps))
         start = plant.k
+        noise, link = plant.noise, plant.link
+        sensors = (noise.active, *noise.draw(n, steps if noise.active else 0))
+        line = np.array([0.0 if v is None else v for v in link._line], dtype=float)
+        in_line = np.array([v is not None for v in link._line], dtype=bool)
+        link_state = np.array([link._held, link.dropped], dtype=float)
+        faulty = not link.perfect
+        lost = link.draw_drops(steps if faulty else 0)
         applied, rejected = _closed_loop(
             plant.damper.model_id, plant._model, settings, plant.state, plant.damper_state,
-            plant.energy, plant._work, plant._ground_samples, plant.voltage, start, law,
-            force_law, float(constant), identifier, force_state, force_params, out[0], out[1],
-            x, xd, abs_acc, scalars, voltage, telemetry)
+            plant.energy, plant._work, plant._ground_samples, plant.voltage, start, sensors,
+            (faulty, lost, line, in_line, link_state), law, force_law, float(constant),
+            identifier, force_state, force_params, out[0], out[1], x, xd, abs_acc, scalars,
+            voltage, telemetry)
         plant.voltage = float(applied)
         plant.rejected_voltages += int(rejected)
         plant.k += steps
+        link._line = [float(v) if present else None for v, present in zip(line, in_line)]
+        link._held = float(link_state[0])
+        link.dropped = int(link_state[1])
         t = (start + np.arange(steps)) * plant.dt
         return (t, x, xd, abs_acc, scalars, voltage), dict(zip(names, telemetry))
     return run

@@ -213,6 +213,41 @@ class SensorNoise:
             noisy = noisy + self._rng.normal(0.0, std, np.shape(value))
         return noisy
 
+    def entries(self, n):
+        """
+        Return each channel's indices in a sample vector of ``n`` floors (see :mod:`signals`).
+
+        As {channel: list of indices}, in the order of CHANNELS, which is the order
+        :meth:`Plant.measure` applies (and draws) them in.
+        """
+        return {'x': list(range(SAMPLE_X, SAMPLE_X + n)),
+                'xd': list(range(SAMPLE_X + n, SAMPLE_X + 2 * n)),
+                'abs_acc': list(range(SAMPLE_X + 2 * n, SAMPLE_X + 3 * n)),
+                'ground_acc': [SAMPLE_GROUND], 'force': [SAMPLE_FORCE]}
+
+    def draw(self, n, steps):
+        """
+        Draw the noise of the next ``steps`` measurements of ``n`` floors in one go.
+
+        Return (bias, noisy, noise): ``bias``, per entry of a sample vector, the bias of its
+        channel (zero outside the channels); ``noisy``, the indices of the entries with noise
+        (std > 0), in draw order; ``noise`` (steps x noisy.size), row k the values
+        :meth:`apply` adds to them at the k-th measurement, after the bias. The generator
+        advances as ``steps`` calls of :meth:`Plant.measure` would advance it: the same
+        standard normals, in the same order (``Generator.normal`` is loc + scale z, draw by
+        draw).
+        """
+        entries = self.entries(n)
+        bias = np.zeros(SAMPLE_X + 3 * n)
+        noisy, scale = [], []
+        for channel in self.CHANNELS:
+            bias[entries[channel]] = self.bias[channel]
+            if self.std[channel]:
+                noisy += entries[channel]
+                scale += [self.std[channel]] * len(entries[channel])
+        standard = self._rng.standard_normal((steps, len(noisy)))
+        return bias, np.array(noisy, dtype=np.int64), 0.0 + np.array(scale) * standard
+
 
 class VoltageLink:
     """
@@ -254,6 +289,17 @@ class VoltageLink:
         if arrived is not None:
             self._held = arrived
         return self._held
+
+    def draw_drops(self, steps):
+        """
+        Return whether each of the next ``steps`` commands is lost (a bool array).
+
+        The generator advances as ``steps`` calls of :meth:`transmit` would advance it;
+        ``dropped`` is not counted here.
+        """
+        if not self.drop:
+            return np.zeros(steps, dtype=bool)
+        return self._rng.random(steps) < self.drop
 
 
 class Plant:
