@@ -44,9 +44,19 @@ def _build(strategy, damper='seed', **overrides):
 
 
 def _final_state(plant, controller):
-    """Return the plant's state and the controller's telemetry after a run."""
+    """
+    Return the plant's state, the controller's telemetry and the noise's and link's state.
+
+    The last: the generators' states, the link's line (whether each entry is a command, and
+    its value), held command and drop count.
+    """
+    link = plant.link
+    line = ([value is not None for value in link._line],
+            [math.nan if value is None else value for value in link._line])
+    faults = ((plant.noise._rng.bit_generator.state, link._rng.bit_generator.state),
+              (*line, link._held, link.dropped))
     return ((plant.k, plant.voltage, plant.rejected_voltages, plant.state.copy(),
-             plant.damper_state.copy(), plant.energy.copy()), controller.telemetry())
+             plant.damper_state.copy(), plant.energy.copy()), controller.telemetry(), faults)
 
 
 def _assert_same_runs(plant, controller, duration=DURATION):
@@ -64,6 +74,9 @@ def _assert_same_runs(plant, controller, duration=DURATION):
         np.testing.assert_array_equal(a, b)
     assert fast_state[1].keys() == python_state[1].keys()
     np.testing.assert_array_equal(list(fast_state[1].values()), list(python_state[1].values()))
+    assert fast_state[2][0] == python_state[2][0]
+    for a, b in zip(fast_state[2][1], python_state[2][1]):
+        np.testing.assert_array_equal(a, b)
     return python
 
 
@@ -144,6 +157,110 @@ def test_plant_fail_safe_and_clipping_alike():
         assert plant.rejected_voltages == (600 if math.isnan(voltage) else 0)
 
 
+#: Sensor noise of the loop tests: std and bias per channel, about 1 % to 5 % of the peaks.
+EVERY_CHANNEL = {'std': {'x': 2e-4, 'xd': 3e-3, 'abs_acc': 0.1, 'ground_acc': 0.05,
+                         'force': 20.0},
+                 'bias': {'x': 1e-4, 'xd': -1e-3, 'abs_acc': 0.02, 'ground_acc': -0.01,
+                          'force': 5.0}}
+SOME_CHANNELS = {'std': {'xd': 3e-3, 'force': 20.0}, 'bias': {'x': 1e-4, 'ground_acc': 0.02}}
+FAULTS = {
+    'noise on every channel': (EVERY_CHANNEL, {}),
+    'noise on some channels': (SOME_CHANNELS, {}),
+    'bias only': ({'bias': {'force': 30.0, 'abs_acc': 0.05}}, {}),
+    'voltage delay': ({}, {'delay': 3}),
+    'voltage drops': ({}, {'drop': 0.3}),
+    'delay and drops': ({}, {'delay': 2, 'drop': 0.2}),
+    'noise, delay and drops': (EVERY_CHANNEL, {'delay': 2, 'drop': 0.2}),
+}
+
+
+def _faulty_plant(plant, noise, link, ground_motion=None):
+    """Return ``plant`` rebuilt with sensor noise and a voltage link (seeded)."""
+    return Plant(plant.structure, plant.damper,
+                 plant.ground_motion if ground_motion is None else ground_motion, DT,
+                 noise=SensorNoise(noise.get('std'), noise.get('bias'), seed=11),
+                 control_start=plant.control_start, link=VoltageLink(**link, seed=5))
+
+
+@pytest.mark.parametrize('faults', FAULTS)
+@pytest.mark.parametrize('strategy', ['adaptive', 'lqg', 'clipped-optimal', 'passive-on'])
+def test_noise_and_link_faults_same_both_ways(strategy, faults):
+    """
+    The controller sees the noisy sample and the link delays and drops: both loops agree.
+
+    Histories, telemetry, final states, the generators' states and the link's line alike.
+    The faults change the controllers' voltage (both loops ignoring them would agree too);
+    passive-on's stays v_max from before control starts, so its response is the quiet one:
+    the histories hold the true response, not the noisy samples.
+    """
+    plant, controller = _build(strategy)
+    quiet = runner.run(plant, controller, DURATION)
+    noise, link = FAULTS[faults]
+    plant = _faulty_plant(plant, noise, link)
+    result = _assert_same_runs(plant, controller)
+    if strategy == 'passive-on':
+        for name in HISTORIES:
+            np.testing.assert_array_equal(getattr(result, name), getattr(quiet, name))
+    else:
+        assert not np.array_equal(result.voltage, quiet.voltage)
+    if link.get('drop'):
+        assert 0 < plant.link.dropped < result.t.size
+
+
+def test_noisy_run_repeats_after_reset():
+    """A second compiled run from reset equals the first: noise and link restart too."""
+    plant, controller = _build('adaptive')
+    plant = _faulty_plant(plant, *FAULTS['noise, delay and drops'])
+    first = runner.run(plant, controller, 1.0)
+    first_state = _final_state(plant, controller)
+    second = runner.run(plant, controller, 1.0)
+    for name in HISTORIES:
+        np.testing.assert_array_equal(getattr(second, name), getattr(first, name), err_msg=name)
+    assert _final_state(plant, controller)[2][0] == first_state[2][0]
+
+
+def _history_tuple(result):
+    """Return a run's histories in the order of the loops' tuple (t, x, xd, abs_acc, ...)."""
+    scalars = np.column_stack((result.ground_acc, result.force, result.stroke,
+                               result.stroke_rate))
+    return result.t, result.x, result.xd, result.abs_acc, scalars, result.voltage
+
+
+def test_compiled_runs_continue_as_one():
+    """Compiled runs of 0.6 s then 0.4 s without reset continue noise and link as one run."""
+    plant, controller = _build('adaptive')
+    plant = _faulty_plant(plant, *FAULTS['noise, delay and drops'])
+    whole = runner.run(plant, controller, 1.0, compiled=False)
+    whole_state = _final_state(plant, controller)
+    plant.reset()
+    controller.reset()
+    parts = [compiled.loop_for(plant, controller)(steps)[0] for steps in (600, 400)]
+    for whole_history, *part_histories in zip(_history_tuple(whole), *parts):
+        np.testing.assert_array_equal(np.concatenate(part_histories), whole_history)
+    state = _final_state(plant, controller)
+    assert state[2][0] == whole_state[2][0]
+    for a, b in zip(state[2][1], whole_state[2][1]):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_nan_commands_through_a_faulty_link_alike():
+    """NaN commands in a delayed, lossy line arrive (and are rejected) as in the Python loop."""
+    record = gm.el_centro().scaled(time_scale=5.0)
+    plant = Plant(ShearBuilding(), dampers.PaperDamper(), record, DT, fail_safe_voltage=0.5,
+                  link=VoltageLink(delay=2, drop=0.3, seed=2))
+    _assert_same_runs(plant, ConstantVoltage(math.nan), duration=0.3)
+    assert plant.rejected_voltages > 0 and plant.link.dropped > 0
+
+
+@pytest.mark.parametrize('faults', FAULTS)
+def test_faulty_plants_take_the_compiled_loop(faults, python_loop_forbidden):
+    """Sensor noise and a faulty link run without the Python loop."""
+    plant, controller = _build('adaptive')
+    plant = _faulty_plant(plant, *FAULTS[faults])
+    assert compiled.loop_for(plant, controller) is not None
+    runner.run(plant, controller, 0.2)
+
+
 @pytest.mark.parametrize('strategy', strategies.STRATEGIES)
 def test_supported_kinds_take_the_compiled_loop(strategy, python_loop_forbidden):
     """Every strategy's plant and controller run without the Python loop."""
@@ -153,7 +270,7 @@ def test_supported_kinds_take_the_compiled_loop(strategy, python_loop_forbidden)
 
 
 def test_unsupported_plants_and_controllers_take_the_python_loop(monkeypatch):
-    """Sensor noise, a faulty link, an unsampled ground motion or a subclass: Python loop."""
+    """An unsampled ground motion (noisy or not) or a subclass: the Python loop."""
     calls = []
     python_loop = runner._python_loop
 
@@ -167,11 +284,8 @@ def test_unsupported_plants_and_controllers_take_the_python_loop(monkeypatch):
 
     plant, controller = _build('adaptive')
     cases = [
-        (Plant(plant.structure, plant.damper, plant.ground_motion, DT,
-               noise=SensorNoise({'force': 1.0})), controller),
-        (Plant(plant.structure, plant.damper, plant.ground_motion, DT,
-               link=VoltageLink(delay=1)), controller),
         (Plant(plant.structure, plant.damper, SineGround(), DT), controller),
+        (_faulty_plant(plant, *FAULTS['noise, delay and drops'], SineGround()), controller),
     ]
     _, lqg = _build('lqg')
     lqg.force_law = Custom(ShearBuilding())
