@@ -207,6 +207,33 @@ def test_noise_and_link_faults_same_both_ways(strategy, faults):
         assert 0 < plant.link.dropped < result.t.size
 
 
+@pytest.mark.parametrize('damper_floor', [1, 2])
+@pytest.mark.parametrize('faults', ['noise on every channel', 'noise on some channels',
+                                    'bias only'])
+def test_controller_sees_the_sample_of_measure(faults, damper_floor):
+    """
+    The loop's noisy sample is Plant.measure()'s, byte for byte (signs of zero included).
+
+    Its stroke too, which no controller reads (so the runs above cannot check it).
+    """
+    structure = ShearBuilding(damper_floor=damper_floor)
+    record = gm.el_centro().scaled(time_scale=5.0)
+    noise = FAULTS[faults][0]
+    one_by_one, up_front = (
+        Plant(structure, dampers.PaperDamper(), record, DT,
+              noise=SensorNoise(noise.get('std'), noise.get('bias'), seed=3))
+        for _ in range(2))
+    bias, noisy, draws = up_front.noise.draw(structure.n, 300)
+    seen = np.empty(up_front._sample_vector().size)
+    for k in range(300):
+        measured = one_by_one.measure().vector
+        compiled._noisy_sample(up_front._model, up_front._sample_vector(), bias, noisy, draws,
+                               k, seen)
+        assert seen.tobytes() == measured.tobytes(), k
+        one_by_one.step(1.0)
+        up_front.step(1.0)
+
+
 def test_noisy_run_repeats_after_reset():
     """A second compiled run from reset equals the first: noise and link restart too."""
     plant, controller = _build('adaptive')

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from mr_adaptive_control.core import dampers, ground_motion as gm
-from mr_adaptive_control.core.plant import Plant, SensorNoise
+from mr_adaptive_control.core.plant import Plant, SensorNoise, VoltageLink
 from mr_adaptive_control.core.runner import run
-from mr_adaptive_control.core.signals import ConstantVoltage
+from mr_adaptive_control.core.signals import (ConstantVoltage, SAMPLE_FORCE, SAMPLE_GROUND,
+                                              SAMPLE_X)
 from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.core.validation import ConfigError
 
@@ -152,6 +153,52 @@ def test_sensor_bias_and_noise_statistics():
     assert abs(forces.mean()) < 0.15
     assert forces.std() == pytest.approx(2.0, rel=0.05)
     assert plant.measure().ground_acc == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize('std', [{'x': 1e-5, 'xd': 1e-3, 'abs_acc': 0.01, 'ground_acc': 0.01,
+                                  'force': 5.0},
+                                 {'xd': 1e-3, 'force': 5.0}, {}])
+def test_sensor_noise_drawn_up_front_equals_measure(std, el_centro_x5):
+    """
+    draw(n, steps) gives the bias and noise measure() adds over steps samples, in one go.
+
+    The same values bit for bit (bias first, then noise), and the generator ends alike.
+    """
+    bias = {'x': 1e-4, 'ground_acc': -0.02, 'force': 3.0}
+
+    def plant():
+        return Plant(damper=dampers.PaperDamper(), ground_motion=el_centro_x5,
+                     noise=SensorNoise(std, bias, seed=7))
+    one_by_one, up_front = plant(), plant()
+    n = up_front.structure.n
+    biases, noisy, noise = up_front.noise.draw(n, 40)
+    widths = {'x': n, 'xd': n, 'abs_acc': n, 'ground_acc': 1, 'force': 1}
+    assert noise.shape == (40, sum(widths[channel] for channel in std))
+    # the channels' entries of a sample vector: x''_g, f, then x, x', absolute accelerations
+    channels = [SAMPLE_GROUND, SAMPLE_FORCE] + list(range(SAMPLE_X, SAMPLE_X + 3 * n))
+    for k in range(40):
+        measured = one_by_one.measure().vector
+        expected = up_front.measure(with_noise=False).vector.copy()
+        expected[channels] += biases[channels]
+        expected[noisy] += noise[k]
+        np.testing.assert_array_equal(measured[channels], expected[channels])
+        one_by_one.step(1.0)
+        up_front.step(1.0)
+    assert (one_by_one.noise._rng.bit_generator.state
+            == up_front.noise._rng.bit_generator.state)
+
+
+@pytest.mark.parametrize('drop', [0.0, 0.3])
+def test_link_drops_drawn_up_front_equal_transmit(drop):
+    """draw_drops(steps) marks the commands transmit loses; the generator ends alike."""
+    one_by_one, up_front = VoltageLink(drop=drop, seed=4), VoltageLink(drop=drop, seed=4)
+    lost = up_front.draw_drops(500)
+    for k in range(500):
+        dropped = one_by_one.dropped
+        one_by_one.transmit(1.0)
+        assert (one_by_one.dropped > dropped) == lost[k]
+    assert one_by_one._rng.bit_generator.state == up_front._rng.bit_generator.state
+    assert lost.sum() == one_by_one.dropped and (lost.sum() > 0) == (drop > 0)
 
 
 def test_sensor_noise_validation():
