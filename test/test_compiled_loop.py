@@ -271,7 +271,7 @@ def test_compiled_runs_continue_as_one():
 
 
 def test_nan_commands_through_a_faulty_link_alike():
-    """NaN commands in a delayed, lossy line arrive (and are rejected) as in the Python loop."""
+    """Commands of NaN in a delayed, lossy line arrive (and are rejected) as in Python."""
     record = gm.el_centro().scaled(time_scale=5.0)
     plant = Plant(ShearBuilding(), dampers.PaperDamper(), record, DT, fail_safe_voltage=0.5,
                   link=VoltageLink(delay=2, drop=0.3, seed=2))

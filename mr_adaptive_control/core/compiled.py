@@ -68,8 +68,7 @@ def _force_law(kind, state, p, sample, low, high, telemetry):
 @kernel(inline='always')
 def _noisy_sample(model, sample, bias, noisy, noise, j, seen):
     """
-    Write the sample the controller sees into ``seen``: ``sample`` as :meth:`Plant.measure`
-    makes it noisy.
+    Write the sample the controller sees, ``sample`` made noisy as by Plant.measure, to seen.
 
     The channels' entries get their bias, then those in ``noisy`` row j of ``noise``; the
     stroke and its rate are -gamma^T x and -gamma^T x' of the noisy x, x' (summed from 0.0 in

@@ -213,7 +213,8 @@ class SensorNoise:
             noisy = noisy + self._rng.normal(0.0, std, np.shape(value))
         return noisy
 
-    def entries(self, n):
+    @staticmethod
+    def entries(n):
         """
         Return each channel's indices in a sample vector of ``n`` floors (see :mod:`signals`).
 
