@@ -71,8 +71,9 @@ def _noisy_sample(model, sample, bias, noisy, noise, j, seen):
     Write the sample the controller sees, ``sample`` made noisy as by Plant.measure, to seen.
 
     The channels' entries get their bias, then those in ``noisy`` row j of ``noise``; the
-    stroke and its rate are -gamma^T x and -gamma^T x' of the noisy x, x' (summed from 0.0 in
-    index order, as numpy's dot of the structure's methods).
+    stroke and its rate are -gamma^T x and -gamma^T x' of the noisy x, x' as the structure's
+    numpy dot gives them: summed from 0.0, and with at most two non-zero entries of gamma,
+    +-1, in any order the same bits.
     """
     n, _, _, _, _, _, gamma, _ = _layout(model)
     for i in range(sample.size):
