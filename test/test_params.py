@@ -22,7 +22,7 @@ from mr_adaptive_control.core.validation import ConfigError
 ROOT = os.path.join(os.path.dirname(__file__), '..')
 CORE = {'identifier': (AdaptiveIdentifier, ('dt',)),
         'reference': (AdaptiveReferenceController, ('dt',)),
-        'inverse': (InverseVoltageController, ('v_max', 'fail_safe_voltage')),
+        'inverse': (InverseVoltageController, ('v_max', 'fail_safe_voltage', 'dt')),
         'lqg': (LQGForceCommand, ('structure', 'dt'))}
 
 
