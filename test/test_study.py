@@ -325,6 +325,28 @@ def test_the_robustness_study_reproduces_the_readme_table(tmp_path):
         assert cli._number(row['peak_force_command'], '.0f') == peak
 
 
+@pytest.mark.slow
+def test_the_noise_study_reproduces_the_readme_table(tmp_path):
+    """The README's sensor-noise table: the worst J over records and seeds, per strategy."""
+    with open(os.path.join(REPO, 'README.md')) as handle:
+        readme = handle.read()
+    section = readme[readme.index('Sensor noise (`mrac study config/studies/noise.yaml`'):]
+    expected = re.findall(r'^\| (fully adaptive|LQG \+ inverse)(, `inverse.voltage_filter: '
+                          r'0.02`)? \| ([\d. /]+) \| ([\d. /]+) \|$', section, re.M)
+    assert len(expected) == 4
+    outcome = command.run(load_study('noise'), str(tmp_path / 'noise'), workers=2)
+    assert not outcome['failed']
+    strategies = {'fully adaptive': 'adaptive', 'LQG + inverse': 'lqg'}
+    for label, lag, peak, rms in expected:
+        variants = [f'{v}, 20 ms lag' if lag else v
+                    for v in ('noise-free', 'noise 1 %', 'noise 3 %')]
+        for cell, criterion in ((peak, 'J_peak_accel'), (rms, 'J_rms_accel')):
+            worst = [max(row[criterion] for row in outcome['rows']
+                         if row['strategy'] == strategies[label] and row['variant'] == variant)
+                     for variant in variants]
+            assert cell == ' / '.join(f'{w:.2f}' for w in worst), (label, lag, criterion)
+
+
 def test_the_bench_row_measures_the_study_engine():
     """A short ``mrac bench --study`` row: every run through Dask, memory sampled twice."""
     from mr_adaptive_control.benchmarks import study as bench
