@@ -331,12 +331,14 @@ def test_the_noise_study_reproduces_the_readme_table(tmp_path):
     with open(os.path.join(REPO, 'README.md')) as handle:
         readme = handle.read()
     section = readme[readme.index('Sensor noise (`mrac study config/studies/noise.yaml`'):]
-    expected = re.findall(r'^\| (fully adaptive|LQG \+ inverse)(, `inverse.voltage_filter: '
-                          r'0.02`)? \| ([\d. /]+) \| ([\d. /]+) \|$', section, re.M)
-    assert len(expected) == 4
+    expected = re.findall(r'^\| (fully adaptive|LQG \+ inverse|clipped-optimal|passive-on)'
+                          r'(, `inverse.voltage_filter: 0.02`)?(?: \(reads no sensor\))? '
+                          r'\| ([\d. /]+) \| ([\d. /]+) \|$', section, re.M)
+    assert len(expected) == 6
     outcome = command.run(load_study('noise'), str(tmp_path / 'noise'), workers=2)
     assert not outcome['failed']
-    strategies = {'fully adaptive': 'adaptive', 'LQG + inverse': 'lqg'}
+    strategies = {'fully adaptive': 'adaptive', 'LQG + inverse': 'lqg',
+                  'clipped-optimal': 'clipped-optimal', 'passive-on': 'passive-on'}
     for label, lag, peak, rms in expected:
         variants = [f'{v}, 20 ms lag' if lag else v
                     for v in ('noise-free', 'noise 1 %', 'noise 3 %')]
