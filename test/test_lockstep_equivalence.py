@@ -45,10 +45,11 @@ def _offline(strategy, params):
 @pytest.mark.parametrize('strategy,bundle,options', [
     ('adaptive', False, {}), ('lqg', False, {}), ('clipped-optimal', False, {}),
     ('adaptive', True, {}), ('lqg', True, {}),
-    ('adaptive', False, {'reference.command_limit': True, 'reference.anti_windup': True})])
+    ('adaptive', False, {'reference.command_limit': True, 'reference.anti_windup': True,
+                         'inverse.voltage_filter': 0.02})])
 def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
     """
-    Also with sensor_bundle and with the reference's damper limits.
+    Also with sensor_bundle, and with the reference's damper limits and the voltage lag.
 
     With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
     limits the reference controller reads /damper/estimate too.
