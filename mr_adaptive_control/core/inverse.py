@@ -26,7 +26,8 @@ noise-free response (the README's noise rows; 0, the default, is the paper's law
 Read the other way, the same model gives the forces the inverse can command over the next
 sample, f = passive + d_beta v for v in [0, Vmax] (:func:`force_range`): what the identified
 damper can produce at the current state, which a force law may respect (the reference
-controller's ``command_limit`` and ``anti_windup``).
+controller's ``command_limit`` and ``anti_windup``). The range is the damper's, not the lag's:
+with ``voltage_filter`` one sample reaches only part of it.
 """
 
 import math
