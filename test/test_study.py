@@ -303,12 +303,17 @@ def test_records_from_a_directory_and_a_glob_are_read_where_the_study_file_is(tm
         parse_study({'records': ['records', 'records/a.AT2']}, str(tmp_path), 'files')
 
 
+def _readme_from(heading):
+    """Return the README from the line that starts with ``heading`` on."""
+    with open(os.path.join(REPO, 'README.md')) as handle:
+        readme = handle.read()
+    return readme[readme.index(heading):]
+
+
 @pytest.mark.slow
 def test_the_robustness_study_reproduces_the_readme_table(tmp_path):
     """The README's robustness rows (El Centro), from the shipped study file."""
-    with open(os.path.join(REPO, 'README.md')) as handle:
-        readme = handle.read()
-    section = readme[readme.index('El Centro ×5 (`mrac robustness`)'):]
+    section = _readme_from('El Centro ×5 (`mrac robustness`)')
     expected = re.findall(r'^\| ([^|]+) \| ([a-z-]+) \| ([\d./]+) \| ([\d.]+) \| ([\d.-]+) \|'
                           r' ([\d-]+) \|$', section[:section.index('\n\n', 200)], re.M)
     assert len(expected) >= 10
@@ -328,9 +333,7 @@ def test_the_robustness_study_reproduces_the_readme_table(tmp_path):
 @pytest.mark.slow
 def test_the_noise_study_reproduces_the_readme_table(tmp_path):
     """The README's sensor-noise table: the worst J over records and seeds, per strategy."""
-    with open(os.path.join(REPO, 'README.md')) as handle:
-        readme = handle.read()
-    section = readme[readme.index('Sensor noise (`mrac study config/studies/noise.yaml`'):]
+    section = _readme_from('Sensor noise (`mrac study config/studies/noise.yaml`')
     expected = re.findall(r'^\| (fully adaptive|LQG \+ inverse|clipped-optimal|passive-on)'
                           r'(, `inverse.voltage_filter: 0.02`)?(?: \(reads no sensor\))? '
                           r'\| ([\d. /]+) \| ([\d. /]+) \|$', section, re.M)
