@@ -63,9 +63,11 @@ def test_a_namespaced_graph_runs_the_shipped_scenario(install_prefix, ros_env, t
     short = tmp_path / 'short.yaml'
     # a second file overrides the first under any namespace (a plain -p would lose to the
     # file's own /**/plant section)
+    # the plant starts once the three controllers and this probe read /structure/state: a
+    # run that started before the probe matched would be over before it saw a sample
     short.write_text('/**/plant:\n  ros__parameters:\n    duration: 2.0\n'
-                     '    min_subscribers: 0\n')
-    topics = ('/ground/acceleration', '/damper/applied_voltage')
+                     '    min_subscribers: 4\n')
+    topics = ('/ground/acceleration', '/damper/applied_voltage', '/structure/state')
     with Processes(prefix=install_prefix, env=ros_env, log_dir=tmp_path) as procs, \
             Probe(topics=topics, namespace=ns, depth=5000) as probe:
         procs.start('graph', params_file=os.path.join(REPO, 'config', 'el_centro_adaptive.yaml'),
