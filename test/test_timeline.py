@@ -129,7 +129,12 @@ def test_future_stamped_messages_are_rejected_and_control_goes_on(prefix, ros_en
     with Processes(prefix=prefix, env=ros_env, log_dir=tmp_path) as procs, Probe(
             topics=topics, publish=injected) as probe:
         _start_graph(procs, probe)
-        assert all(probe.subscription_count(name) >= 1 for name in injected)
+        # each reader of the injected topics matched (the three controllers read the state),
+        # or a message reaches only some of them and the counts below miss it
+        readers = {T.STRUCTURE_STATE.name: 3, T.FORCE_COMMAND.name: 1, T.DAMPER_ESTIMATE.name: 1}
+        assert probe.spin_until(lambda: all(probe.subscription_count(name) >= count
+                                            for name, count in readers.items()), 10.0), {
+            name: probe.subscription_count(name) for name in injected}
         now = _last_state_k(probe)
         future = now + int(100 * RATE_HZ)
         stamp = T.SampleClock.from_rate(RATE_HZ).stamp(future)
