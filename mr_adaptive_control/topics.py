@@ -33,6 +33,7 @@ from mr_adaptive_control import contract
 from mr_adaptive_control.contract import (  # noqa: F401
     bundle_names, check_reliability, ESTIMATE_NAMES, floor_names, GLOBAL_TOPICS, node_name_of,
     RELIABILITIES, RUNNING_NAME, STROKE_NAME, Topic, VOLTAGE_NAME)
+from mr_adaptive_control.core.identifier import DamperEstimate, ESTIMATE_FIELDS
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.core.validation import ConfigError
 
@@ -255,6 +256,7 @@ _ACC = STRUCTURE_ACCELERATION.name
 _GROUND = GROUND_ACCELERATION.name
 _FORCE = DAMPER_FORCE.name
 _APPLIED = APPLIED_VOLTAGE.name
+_ESTIMATE = DAMPER_ESTIMATE.name
 _isfinite = math.isfinite
 _BUNDLE_SCALARS = 5
 _MALFORMED_BUNDLE = {_GROUND: math.nan, _FORCE: math.nan, _STATE: ((), ()), _ACC: ((), ()),
@@ -305,6 +307,22 @@ def measurement_from_values(t, values):
         return None
     # the sample vector of the kernels, made once (the Measurement's arrays are its views)
     return Measurement.from_vector(np.array(sample, dtype=float))
+
+
+def estimate_from_values(values, sigma_2):
+    """
+    Return the DamperEstimate in {topic name: value}, or what is wrong with it (a phrase).
+
+    ``values`` holds the /damper/estimate message; ``sigma_2`` is the identifier's known
+    viscous coefficient (assumption i), which the message does not carry.
+    """
+    position = values[_ESTIMATE][0]
+    if len(position) != len(ESTIMATE_FIELDS):
+        return (f'malformed {_ESTIMATE}: {len(position)} positions (wanted '
+                f'{len(ESTIMATE_FIELDS)})')
+    if not all(map(_isfinite, position)):
+        return f'non-finite value in {_ESTIMATE}'
+    return DamperEstimate.from_vector(np.array(position, dtype=float), sigma_2)
 
 
 def measurement_problem(values, bundle=False):

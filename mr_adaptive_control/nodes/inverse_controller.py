@@ -4,7 +4,7 @@ The inverse voltage controller node, eq. (14): fc + estimate + sample -> /damper
 Design note. A sample is complete when the plant's sensor topics, ``/damper/force_command``
 and ``/damper/estimate`` of the same stamp have arrived (lockstep waits for all; real time
 holds a late fc or estimate for up to ``timeout_periods`` samples and counts it). It decodes
-the estimate with ``DamperEstimate.from_vector`` (exact) and calls
+the estimate with ``topics.estimate_from_values`` (``DamperEstimate.from_vector``, exact) and calls
 ``InverseVoltageController.update(fc, meas, estimate)`` as ``core.adaptive.InverseControlLoop``
 does offline. Non-finite or stale inputs give ``fail_safe_voltage``; whatever happens the
 published voltage is in [0, v_max]. Of the sensor topics it subscribes only to
@@ -13,17 +13,12 @@ published voltage is in [0, v_max]. Of the sensor topics it subscribes only to
 
 import math
 
-import numpy as np
-
 from mr_adaptive_control import builders
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.core.identifier import DamperEstimate, ESTIMATE_FIELDS
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import SampleNode
 
 _FC = T.FORCE_COMMAND.name
-_ESTIMATE = T.DAMPER_ESTIMATE.name
-_ESTIMATE_SIZE = len(ESTIMATE_FIELDS)
 
 
 class InverseControllerNode(SampleNode):
@@ -46,25 +41,10 @@ class InverseControllerNode(SampleNode):
         fc = parts[_FC]
         if not math.isfinite(fc):
             return f'non-finite value in {_FC}'
-        estimate = estimate_of(parts, self.active_values['identifier.sigma_2'])
+        estimate = T.estimate_from_values(parts, self.active_values['identifier.sigma_2'])
         if isinstance(estimate, str):
             return estimate
         return (self.core.update(fc, meas, estimate),)
-
-
-def estimate_of(parts, sigma_2):
-    """
-    Return the DamperEstimate in a sample's ``parts``, or what is wrong with it (a phrase).
-
-    ``parts`` holds the /damper/estimate message; ``sigma_2`` is the identifier's known
-    viscous coefficient (assumption i), which the message does not carry.
-    """
-    values = parts[_ESTIMATE][0]
-    if len(values) != _ESTIMATE_SIZE:
-        return f'malformed {_ESTIMATE}: {len(values)} positions (wanted {_ESTIMATE_SIZE})'
-    if not all(map(math.isfinite, values)):
-        return f'non-finite value in {_ESTIMATE}'
-    return DamperEstimate.from_vector(np.array(values, dtype=float), sigma_2)
 
 
 def main(args=None):

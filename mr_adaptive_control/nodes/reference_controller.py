@@ -17,7 +17,6 @@ import math
 
 from mr_adaptive_control import builders, cdr
 from mr_adaptive_control import topics as T
-from mr_adaptive_control.nodes.inverse_controller import estimate_of
 from mr_adaptive_control.nodes.runner import main_for
 from mr_adaptive_control.nodes.sample_node import Output, positions, SampleNode
 
@@ -74,7 +73,7 @@ class ReferenceControllerNode(SampleNode):
         if self.inverse is None:
             fc = self.core.update(meas)
         else:
-            estimate = estimate_of(parts, self.active_values['identifier.sigma_2'])
+            estimate = T.estimate_from_values(parts, self.active_values['identifier.sigma_2'])
             if isinstance(estimate, str):
                 return estimate
             fc = self.core.update(meas, self.inverse.force_range(meas, estimate))
