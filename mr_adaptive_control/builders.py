@@ -17,7 +17,7 @@ from mr_adaptive_control.core import ground_motion as gm
 from mr_adaptive_control.core.dampers import make_damper
 from mr_adaptive_control.core.identifier import AdaptiveIdentifier
 from mr_adaptive_control.core.inverse import InverseVoltageController
-from mr_adaptive_control.core.plant import Plant, SensorNoise, VoltageLink
+from mr_adaptive_control.core.plant import LabSensors, Plant, SensorNoise, VoltageLink
 from mr_adaptive_control.core.reference import AdaptiveReferenceController
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.core.structure import ShearBuilding
@@ -76,8 +76,13 @@ def build_plant(values, dt, record=None):
                                                  values['mismatch.damping'],
                                                  values['mismatch.stiffness'])
     damper = make_damper(values['damper.model'], v_max=values['v_max'])
-    noise = SensorNoise({c: values[f'noise.{c}'] for c in SensorNoise.CHANNELS},
-                        seed=values['noise.seed'])
+    if values['sensors'] == 'lab':
+        noise = LabSensors(*({c: values[f'lab.{kind}.{c}'] for c in LabSensors.CHANNELS}
+                             for kind in ('noise', 'resolution', 'bias')),
+                           seed=values['noise.seed'])
+    else:
+        noise = SensorNoise({c: values[f'noise.{c}'] for c in SensorNoise.CHANNELS},
+                            seed=values['noise.seed'])
     substeps = values['substeps'] or None
     link = VoltageLink(values['fault.voltage_delay'], values['fault.voltage_drop'],
                        values['fault.seed'])
@@ -94,13 +99,27 @@ def build_lqg(values, dt):
     """Return (LQGForceCommand, ClippedOptimalController or None)."""
     # here, not at the top: core.lqg loads scipy, which only the LQG node needs at start-up
     from mr_adaptive_control.core.lqg import ClippedOptimalController, LQGForceCommand
+    keywords = params.prefixed(values, 'lqg')
+    if values['sensors'] == 'lab':
+        # the lab set's filter is the state observer's (core.lqg)
+        keywords.update(params.prefixed(values, 'observer'), sensors='lab')
     with named('lqg'):
-        command = LQGForceCommand(nominal_structure(values), dt,
-                                  **params.prefixed(values, 'lqg'))
+        command = LQGForceCommand(nominal_structure(values), dt, **keywords)
     clipped = None
     if values['voltage_law'] == 'clipped_optimal':
         clipped = ClippedOptimalController(command, values['v_max'])
     return command, clipped
+
+
+def build_observer(values, dt):
+    """Return the StateObserver of the lab sensor set, or None with the ideal set."""
+    if values['sensors'] != 'lab':
+        return None
+    # here, not at the top: core.observer loads scipy, which only the lab set needs
+    from mr_adaptive_control.core.observer import StateObserver
+    with named('observer'):
+        return StateObserver(nominal_structure(values), dt,
+                             **params.prefixed(values, 'observer'))
 
 
 def warmed_up(core_object, floors=3):

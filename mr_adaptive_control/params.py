@@ -239,6 +239,18 @@ PARAMETERS = _rows(
     Param('lifecycle.autostart', True, '', 'configure and activate the managed node at start '
           '(false: it waits in unconfigured for a lifecycle manager or ros2 lifecycle set)'),
     Param('v_max', 2.25, 'V', 'highest damper voltage', 1e-6, 1000.0),
+    Param('sensors', 'ideal', '', 'the sensor set: ideal (every floor state and the stroke '
+          "rate measured, the paper's) or lab (accelerometers, stroke, load cell: the plant "
+          'publishes those only, lab.*; the controllers estimate the rest, observer.*)',
+          check=one_of('ideal', 'lab')),
+    # -- the state observer of the lab sensor set (core.observer)
+    Param('observer.process_noise_std', 0.3, 'm/s^2', 'state observer: white acceleration '
+          'of each floor (standard deviation); the LQG filter uses it with sensors: lab',
+          1e-12, 1e6),
+    Param('observer.acceleration_noise_std', 0.02, 'm/s^2', 'state observer: accelerometer '
+          'noise (standard deviation)', 1e-12, 1e6),
+    Param('observer.stroke_noise_std', 5e-6, 'm', 'state observer: stroke noise (standard '
+          'deviation)', 1e-15, 1e3),
     # -- the nominal structure (plant, LQG)
     Param('structure.masses', list(PAPER_MASSES), 'kg', 'floor masses m_i, nominal',
           check=length(len(PAPER_MASSES), positive=True)),
@@ -272,7 +284,31 @@ PARAMETERS = _rows(
     Param('noise.ground_acc', 0.0, 'm/s^2', 'ground acceleration sensor noise (standard '
           'deviation)', 0.0, 1e3),
     Param('noise.force', 0.0, 'N', 'damper force sensor noise (standard deviation)', 0.0, 1e9),
-    Param('noise.seed', 0, '', 'seed of the sensor noise', 0, 2 ** 31 - 1),
+    Param('noise.seed', 0, '', 'seed of the sensor noise (either sensor set)', 0,
+          2 ** 31 - 1),
+    Param('lab.noise.abs_acc', 0.02, 'm/s^2', 'lab sensors: floor accelerometer noise '
+          '(standard deviation)', 0.0, 1e3),
+    Param('lab.noise.stroke', 5e-6, 'm', 'lab sensors: stroke transducer noise (standard '
+          'deviation)', 0.0, 1e3),
+    Param('lab.noise.force', 2.0, 'N', 'lab sensors: load cell noise (standard deviation)',
+          0.0, 1e9),
+    Param('lab.noise.ground_acc', 0.02, 'm/s^2', 'lab sensors: table accelerometer noise '
+          '(standard deviation)', 0.0, 1e3),
+    Param('lab.resolution.abs_acc', 6e-4, 'm/s^2', 'lab sensors: floor accelerometer '
+          'resolution (16 bits over +-20 m/s^2; 0: not rounded)', 0.0, 1e3),
+    Param('lab.resolution.stroke', 1e-6, 'm', 'lab sensors: stroke transducer resolution '
+          '(16 bits over +-33 mm)', 0.0, 1e3),
+    Param('lab.resolution.force', 0.1, 'N', 'lab sensors: load cell resolution (16 bits '
+          'over +-3.3 kN)', 0.0, 1e9),
+    Param('lab.resolution.ground_acc', 6e-4, 'm/s^2', 'lab sensors: table accelerometer '
+          'resolution', 0.0, 1e3),
+    Param('lab.bias.abs_acc', 0.01, 'm/s^2', 'lab sensors: floor accelerometer bias', -1e3,
+          1e3),
+    Param('lab.bias.stroke', 1e-5, 'm', 'lab sensors: stroke transducer zero offset', -1e3,
+          1e3),
+    Param('lab.bias.force', 1.0, 'N', 'lab sensors: load cell zero offset', -1e9, 1e9),
+    Param('lab.bias.ground_acc', 0.01, 'm/s^2', 'lab sensors: table accelerometer bias',
+          -1e3, 1e3),
     Param('fault.voltage_delay', 0, 'samples', 'fault injection: delay between a voltage '
           'command and the damper acting on it', 0, 1000),
     Param('fault.voltage_drop', 0.0, '', 'fault injection: probability that a voltage command '
@@ -447,22 +483,27 @@ def _prefixed(prefix):
     return tuple(name for name in PARAMETERS if name.startswith(prefix + '.'))
 
 
+# the sensor set and, for the lab set, the observer (on the nominal structure)
+_OBSERVER = ('sensors',) + _prefixed('observer')
+_OBSERVED = _OBSERVER + _STRUCTURE[:4]
+
 _PLANT_ONLY = ('damper.model', 'mismatch.mass', 'mismatch.damping', 'mismatch.stiffness',
                'excitation', 'excitation.scale', 'excitation.time_scale', 'excitation.delay',
-               'duration', 'control_start', 'substeps') + _prefixed('noise') + _prefixed(
-    'fault') + ('lockstep_timeout', 'autostart', 'start_delay', 'min_subscribers',
-                'clock_period')
+               'duration', 'control_start', 'substeps', 'sensors') + _prefixed('noise') \
+    + _prefixed('lab') + _prefixed('fault') + ('lockstep_timeout', 'autostart', 'start_delay',
+                                               'min_subscribers', 'clock_period')
 
 #: The parameters each node declares, by node name.
 NODES = {
     'plant': _EVERY_NODE + _STRUCTURE + _PLANT_ONLY,
-    'damper_identifier': _SAMPLE_NODE + ('v_max',) + _prefixed('identifier'),
+    'damper_identifier': _SAMPLE_NODE + ('v_max',) + _prefixed('identifier') + _OBSERVED,
     # v_max, sigma_2 and the inverse's: the damper's force range (reference.command_limit)
     'reference_controller': _SAMPLE_NODE + ('v_max', 'identifier.sigma_2')
-    + _prefixed('reference') + _prefixed('inverse'),
+    + _prefixed('reference') + _prefixed('inverse') + _OBSERVED,
     'inverse_controller': _SAMPLE_NODE + ('v_max', 'identifier.sigma_2')
-    + _prefixed('inverse'),
-    'lqg_controller': _SAMPLE_NODE + _STRUCTURE + _prefixed('lqg') + ('voltage_law',),
+    + _prefixed('inverse') + _OBSERVED,
+    'lqg_controller': _SAMPLE_NODE + _STRUCTURE + _prefixed('lqg') + ('voltage_law',)
+    + _OBSERVER,
     'constant_voltage': _SAMPLE_NODE + ('voltage', 'v_max'),
     'graph': ('nodes',),
     'recorder': ('out', 'topics', 'compression', 'max_bag_size', 'max_bag_duration',
@@ -506,6 +547,11 @@ def validate(values):
 
 def check_together(values):
     """Raise ConfigError for values that are each valid but not together."""
+    if values.get('sensors') == 'lab':
+        noisy = [name for name in _prefixed('noise') if name != 'noise.seed' and values.get(name)]
+        if noisy:
+            raise ConfigError(f'{", ".join(noisy)} apply to the ideal sensors only: with '
+                              'sensors: lab the lab.* parameters give the sensor errors')
     if values.get('lockstep') and values.get('sample_reliability') == 'best_effort':
         raise ConfigError('sample_reliability: best_effort needs lockstep false (lockstep '
                           'waits for every sample, so a lost one would stall the graph)')
@@ -566,5 +612,6 @@ README_TABLE = _EVERY_NODE + ('max_stamp_jump',) + _STRUCTURE + _PLANT_ONLY + (
     'voltage_law', 'voltage', 'nodes')
 #: doc/parameters.md's table: the algorithms' rows, then the recorder's and the replay's.
 ALGORITHM_TABLE = (_prefixed('identifier') + _prefixed('reference') + _prefixed('inverse')
-                   + _prefixed('lqg') + tuple(name for name in dict.fromkeys(
-                       NODES['recorder'] + NODES['replay']) if name != 'sample_reliability'))
+                   + _prefixed('lqg') + _prefixed('observer')
+                   + tuple(name for name in dict.fromkeys(NODES['recorder'] + NODES['replay'])
+                           if name != 'sample_reliability'))

@@ -36,7 +36,8 @@ def noise_levels(fraction, values, record=None, dt=1e-3):
     """
     Return sensor noise std of each channel = ``fraction`` x its peak in a passive-off run.
 
-    ``values`` are a scenario's parameter values (:func:`strategies.scenario_values`); the
+    The channels are those of the values' sensor set (``noise.*``, or ``lab.noise.*`` for
+    the lab set, whose resolution and bias stay as the values give them). ``values`` are a scenario's parameter values (:func:`strategies.scenario_values`); the
     passive-off run plays their record (or ``record``, see builders.ground_motion) without
     noise, over the default duration.
     """
@@ -44,10 +45,16 @@ def noise_levels(fraction, values, record=None, dt=1e-3):
         raise ConfigError(f'noise must be in [0, 1), got {fraction}')
     defaults = strategies.default_values()
     quiet = {k: defaults[k] if k.startswith('noise.') else v for k, v in values.items()}
+    quiet['sensors'] = 'ideal'
     _, result = run_values('passive-off', quiet, None, dt, record)
-    peaks = {'x': result.x, 'xd': result.xd, 'abs_acc': result.abs_acc,
-             'ground_acc': result.ground_acc, 'force': result.force}
-    return {f'noise.{name}': fraction * float(np.max(np.abs(values)))
+    if values['sensors'] == 'lab':
+        # the lab set's sensors; their resolution and bias stay as given
+        prefix, peaks = 'lab.noise', {'abs_acc': result.abs_acc, 'stroke': result.stroke,
+                                      'force': result.force, 'ground_acc': result.ground_acc}
+    else:
+        prefix, peaks = 'noise', {'x': result.x, 'xd': result.xd, 'abs_acc': result.abs_acc,
+                                  'ground_acc': result.ground_acc, 'force': result.force}
+    return {f'{prefix}.{name}': fraction * float(np.max(np.abs(values)))
             for name, values in peaks.items()}
 
 

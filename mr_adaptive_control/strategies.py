@@ -9,6 +9,7 @@ very same core objects from the very same values.
 
 from mr_adaptive_control import builders, params
 from mr_adaptive_control.core.adaptive import InverseControlLoop
+from mr_adaptive_control.core.observer import ObservedController
 from mr_adaptive_control.core.signals import ConstantVoltage
 from mr_adaptive_control.core.validation import ConfigError
 
@@ -84,4 +85,8 @@ def build(strategy, values, dt, record=None):
         force_law, _ = builders.build_lqg(values, dt)
     else:
         force_law = builders.build_reference(values, dt)
-    return plant, InverseControlLoop(force_law, identifier, inverse)
+    loop = InverseControlLoop(force_law, identifier, inverse)
+    observer = builders.build_observer(values, dt)
+    # with the lab sensor set the identifier, reference and inverse read the observer's
+    # estimates, as their nodes do (the LQG law filters the lab's sensors itself)
+    return plant, loop if observer is None else ObservedController(observer, loop)

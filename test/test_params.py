@@ -16,6 +16,7 @@ from mr_adaptive_control import params
 from mr_adaptive_control.core.identifier import AdaptiveIdentifier
 from mr_adaptive_control.core.inverse import InverseVoltageController
 from mr_adaptive_control.core.lqg import LQGForceCommand
+from mr_adaptive_control.core.observer import StateObserver
 from mr_adaptive_control.core.reference import AdaptiveReferenceController
 from mr_adaptive_control.core.validation import ConfigError
 
@@ -23,7 +24,10 @@ ROOT = os.path.join(os.path.dirname(__file__), '..')
 CORE = {'identifier': (AdaptiveIdentifier, ('dt',)),
         'reference': (AdaptiveReferenceController, ('dt',)),
         'inverse': (InverseVoltageController, ('v_max', 'fail_safe_voltage', 'dt')),
-        'lqg': (LQGForceCommand, ('structure', 'dt'))}
+        # the lab sensor set's keywords come from sensors and observer.* (builders.build_lqg)
+        'lqg': (LQGForceCommand, ('structure', 'dt', 'sensors', 'acceleration_noise_std',
+                                  'stroke_noise_std')),
+        'observer': (StateObserver, ('structure', 'dt'))}
 
 
 @pytest.mark.parametrize('prefix', sorted(CORE))
@@ -36,6 +40,14 @@ def test_rows_are_the_core_constructors_keywords_with_their_defaults(prefix):
     for name, default in keywords.items():
         assert np.array_equal(np.asarray(rows[name], dtype=float),
                               np.asarray(default, dtype=float)), name
+
+
+def test_the_lqg_laws_lab_filter_defaults_are_the_observers():
+    keywords = inspect.signature(LQGForceCommand.__init__).parameters
+    rows = params.prefixed(params.defaults(), 'observer')
+    assert keywords['sensors'].default == params.PARAMETERS['sensors'].default
+    for name in ('acceleration_noise_std', 'stroke_noise_std'):
+        assert keywords[name].default == rows[name], name
 
 
 def test_every_row_is_complete_and_every_node_declares_known_rows():

@@ -37,7 +37,7 @@ from mr_adaptive_control.core.jit import kernel
 from mr_adaptive_control.core.lqg import (clipped_voltage, ClippedOptimalController,
                                           lqg_telemetry, LQG_TELEMETRY_NAMES, lqg_update,
                                           LQGForceCommand)
-from mr_adaptive_control.core.plant import _layout, _measure, _step, ground_sample
+from mr_adaptive_control.core.plant import _layout, _measure, _step, ground_sample, SensorNoise
 from mr_adaptive_control.core.reference import (AdaptiveReferenceController, reference_telemetry,
                                                 reference_update, TELEMETRY_NAMES)
 from mr_adaptive_control.core.signals import (ConstantVoltage, SAMPLE_FORCE, SAMPLE_GROUND,
@@ -226,11 +226,12 @@ def loop_for(plant, controller):
     advanced by the same draws, the link's line, held command and drop count), and returns
     the histories (t, x, xd, abs_acc, scalars, voltage) as that loop builds them and the
     telemetry as {name: history}, the names in the order of ``controller.telemetry()``.
-    None: a ground motion the plant cannot sample on its grid (one without ``time``), or a
-    controller the module doc does not list.
+    None: a ground motion the plant cannot sample on its grid (one without ``time``), the lab
+    sensor set, or a controller the module doc does not list.
     """
     arrays = _controller_arrays(controller)
-    if arrays is None or plant._ground_samples is None:
+    if (arrays is None or plant._ground_samples is None
+            or not isinstance(plant.noise, SensorNoise)):
         return None
     law, force_law, constant, width, identifier, (force_state, force_params), out = arrays
     names = list(controller.telemetry())

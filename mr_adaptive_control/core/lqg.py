@@ -31,12 +31,16 @@ matters for ideal-actuator studies; there ``drift_weight`` = 1e7 m^-2 keeps the 
 stable for nominal stiffness 0.7x to 1.3x the true one (not 1.5x), at 0.57 kN peak |f_c| on
 El Centro x5.
 
-Estimator: a steady-state Kalman filter on the same nominal model. Measured outputs are the
-displacements and then the velocities of ``measured_floors`` (the paper measures x1, x2, x1',
-x2'). The ground acceleration x''_g is measured in the paper, so it is used as a *known input*
-rather than as the disturbance of Dyke et al.: between samples the plant interpolates x''_g
-linearly, so the prediction uses the exact first-order-hold discretisation of x''_g from the
-previous and the current measured values. The damper force is also a known input: the force
+Estimator: a steady-state Kalman filter on the same nominal model (design and kernel in
+:mod:`observer`). Measured outputs are the displacements and then the velocities of
+``measured_floors`` (the paper measures x1, x2, x1', x2'); with ``sensors='lab'`` they are
+the stroke and the absolute floor accelerations of a lab's sensors, and the noise model that
+of :class:`observer.StateObserver` (``process_noise_std``, ``acceleration_noise_std``,
+``stroke_noise_std``), so the law is f_c = -K times the observer's estimate. The ground
+acceleration x''_g is measured in the paper, so it is used as a *known input* rather than as
+the disturbance of Dyke et al.: between samples the plant interpolates x''_g linearly, so the
+prediction uses the exact first-order-hold discretisation of x''_g from the previous and the
+current measured values. The damper force is also a known input: the force
 reported at t_k is the one produced by the voltage applied over [t_k-1, t_k]
 (:class:`~mr_adaptive_control.core.signals.Measurement`), so it is taken as the force held over
 that interval (exact for an ideal zero-order-hold actuator; for an MR damper it is the
@@ -64,8 +68,12 @@ import scipy.linalg
 
 from mr_adaptive_control.core import validation as check
 from mr_adaptive_control.core.jit import kernel, state_value
-from mr_adaptive_control.core.signals import (all_finite, Controller, finite_sample, sample_floors,
-                                              SAMPLE_FORCE, SAMPLE_GROUND, SAMPLE_X)
+from mr_adaptive_control.core.observer import (ESTIMATE, kalman_commit, kalman_correct,
+                                               kalman_parameters, LAST_FORCE, OUTPUT,
+                                               parameters_end, REJECTED, SENSOR_SETS,
+                                               state_size)
+from mr_adaptive_control.core.signals import (all_finite, Controller, finite_sample,
+                                              SAMPLE_FORCE, SAMPLE_X)
 from mr_adaptive_control.core.structure import ShearBuilding
 
 #: Default weight of each floor's absolute acceleration, (m/s^2)^-2.
@@ -80,6 +88,10 @@ DEFAULT_PROCESS_NOISE_STD = 0.5
 #: Default displacement and velocity measurement-noise standard deviations (m, m/s).
 DEFAULT_DISPLACEMENT_NOISE_STD = 1e-5
 DEFAULT_VELOCITY_NOISE_STD = 1e-3
+#: Default acceleration and stroke measurement-noise standard deviations of the lab sensor set
+#: (m/s^2, m): the observer's (core.observer), whose filter the law's is with that set.
+DEFAULT_ACCELERATION_NOISE_STD = 0.02
+DEFAULT_STROKE_NOISE_STD = 5e-6
 
 
 def _floor_list(measured_floors, n):
@@ -109,92 +121,10 @@ def _per_floor(name, value, n, positive):
     return weights
 
 
-def _ground_foh(structure, dt):
-    """First-order-hold input matrices (g0, g1) of x''_g over one sample: exact for ramps."""
-    a, b = structure.state_matrices()
-    size = a.shape[0]
-    aug = np.zeros((size + 2, size + 2))
-    aug[:size, :size] = a
-    aug[:size, size] = b[:, 1]
-    aug[size, size + 1] = 1.0
-    phi = scipy.linalg.expm(aug * dt)
-    slope = phi[:size, size + 1] / dt
-    return phi[:size, size] - slope, slope
-
-
-def _floor_noise_input(structure, dt):
-    """ZOH input matrix of white accelerations held on each floor over one sample."""
-    a, _ = structure.state_matrices()
-    n = structure.n
-    size = a.shape[0]
-    aug = np.zeros((size + n, size + n))
-    aug[:size, :size] = a
-    aug[n:size, size:] = np.eye(n)
-    return scipy.linalg.expm(aug * dt)[:size, size:]
-
-
-# Layout of the LQG law's state vector: f_c, rejected count, the last accepted x''_g and f,
-# whether a sample was accepted since reset, samples rejected since then, then s_hat (N
-# entries) and the scratch of one update, which holds nothing between samples: two N-blocks
-# the prediction and the correction alternate between (s_hat stays untouched until the
-# update is known finite) and a third for the M <= N innovations (N whatever M is, so a law
-# rebuilt with other measured floors still carries the state of the old one).
-_FORCE_COMMAND, _REJECTED, _LAST_GROUND, _LAST_FORCE, _STARTED, _MISSED, _ESTIMATE = range(7)
+# The law's state is the filter's (core.observer), its f_c in the filter's output slot.
+_FORCE_COMMAND = OUTPUT
 #: Names of :func:`lqg_telemetry`'s values, in order.
 LQG_TELEMETRY_NAMES = ('force_command', 'estimated_x1', 'estimated_xd1')
-
-
-def _state_size(size):
-    """Return the length of the state vector of a law of N = ``size`` states."""
-    return _ESTIMATE + 4 * size
-
-
-@kernel(inline='always')
-def _layout(p):
-    """
-    Return the offsets (N, M, Ad, bf, g0, g1, outputs, L^T, K) into the parameter vector.
-
-    Its layout: the state size N = 2 n and the output size M, then Ad (N x N), bf, g0, g1,
-    the indices in [x; x'] of the M measured outputs (Cy's ones), L^T (M x N) and K,
-    row-major (L^T is how the design computes L).
-    """
-    size, outputs = int(p[0]), int(p[1])
-    ad = 2
-    bf = ad + size * size
-    g0 = bf + size
-    g1 = g0 + size
-    measured = g1 + size
-    kalman_t = measured + outputs
-    gain = kalman_t + size * outputs
-    return size, outputs, ad, bf, g0, g1, measured, kalman_t, gain
-
-
-@kernel(inline='always')
-def _other_block(at, size):
-    """Return the scratch block of the state to write to while reading the one at ``at``."""
-    first = _ESTIMATE + size
-    return first + size if at == first else first
-
-
-@kernel(inline='always')
-def _predict(state, p, source, target, force, ground_before, ground, held):
-    """
-    Write the prediction of s = state[source:] to state[target:].
-
-    Ad s + bf f + g0 ag_k-1 + g1 ag_k, or with ``held`` Ad s + bf f + (g0 + g1) ag_k-1 (the
-    sum first, as the input held across a rejected sample is one value).
-    """
-    size, _, ad, bf, g0, g1, _, _, _ = _layout(p)
-    for i in range(size):
-        ad_s = 0.0
-        for j in range(size):
-            ad_s += p[ad + size * i + j] * state[source + j]
-        value = ad_s + p[bf + i] * force
-        if held:
-            value += (p[g0 + i] + p[g1 + i]) * ground_before
-        else:
-            value = value + p[g0 + i] * ground_before + p[g1 + i] * ground
-        state[target + i] = value
 
 
 @kernel(error_model='numpy')
@@ -202,58 +132,24 @@ def lqg_update(state, p, sample):
     """
     Filter the sample at t_k and return f_c = -K s_hat_k (N) for [t_k, t_k+1], in place.
 
-    Predict s_k|k-1 = Ad s_k-1 + bf f_k + g0 ag_k-1 + g1 ag_k (across rejected samples the
-    last accepted inputs are held), correct with L, see the module doc; the first sample
-    after reset corrects the zero prior only. A non-finite sample, or one whose update
-    overflows, is rejected (counted) and f_c held, the estimate untouched. The matrix
-    products are loops summed in index order, on the state's scratch.
+    The filter is :func:`observer.kalman_correct`'s (see the module doc); a sample it
+    rejects, or one whose update overflows, is counted rejected and f_c held, the estimate
+    untouched. K follows the filter's parameters; the product is a loop in index order.
     """
-    if not finite_sample(sample):
-        state[_REJECTED] += 1.0
-        if state[_STARTED] > 0.0:
-            state[_MISSED] += 1.0
+    estimate = kalman_correct(state, p, sample)
+    if estimate < 0:
         return state[_FORCE_COMMAND]
-    size, outputs, _, _, _, _, measured, kalman_t, gain = _layout(p)
-    ground = sample[SAMPLE_GROUND]
-    force = sample[SAMPLE_FORCE]
-    prior = _ESTIMATE
-    if state[_STARTED] > 0.0:
-        last_force, last_ground = state[_LAST_FORCE], state[_LAST_GROUND]
-        for _ in range(int(state[_MISSED])):
-            target = _other_block(prior, size)
-            _predict(state, p, prior, target, last_force, last_ground, last_ground, True)
-            prior = target
-        target = _other_block(prior, size)
-        _predict(state, p, prior, target, force, last_ground, ground, False)
-        prior = target
-    # y - Cy s: Cy picks entries of [x; x'] (which the sample holds in a row), exactly as a
-    # product with its zeros and ones does
-    if 2 * sample_floors(sample) != size:
-        raise ValueError('the sample and the nominal structure differ in floors')
-    innovation = _ESTIMATE + 3 * size
-    for i in range(outputs):
-        j = int(p[measured + i])
-        state[innovation + i] = sample[SAMPLE_X + j] - state[prior + j]
-    estimate = _other_block(prior, size)
+    size = int(p[0])
+    gain = parameters_end(p)
     force_command = 0.0
     for i in range(size):
-        correction = 0.0
-        for k in range(outputs):
-            correction += p[kalman_t + size * k + i] * state[innovation + k]
-        value = state[prior + i] + correction
-        state[estimate + i] = value
-        force_command += p[gain + i] * value
+        force_command += p[gain + i] * state[estimate + i]
     force_command = -force_command
     if not (np.isfinite(force_command) and all_finite(state, estimate, estimate + size)):
         # finite but huge inputs overflowed: reject like a non-finite sample
-        state[_REJECTED] += 1.0
+        state[REJECTED] += 1.0
         return state[_FORCE_COMMAND]
-    for i in range(size):
-        state[_ESTIMATE + i] = state[estimate + i]
-    state[_LAST_GROUND] = ground
-    state[_LAST_FORCE] = force
-    state[_STARTED] = 1.0
-    state[_MISSED] = 0.0
+    kalman_commit(state, p, estimate, sample)
     state[_FORCE_COMMAND] = force_command
     return force_command
 
@@ -262,8 +158,8 @@ def lqg_update(state, p, sample):
 def lqg_telemetry(state, p, out):
     """Write f_c and the estimated floor-1 x and x' (:data:`LQG_TELEMETRY_NAMES`) into out."""
     out[0] = state[_FORCE_COMMAND]
-    out[1] = state[_ESTIMATE]
-    out[2] = state[_ESTIMATE + int(p[0]) // 2]
+    out[1] = state[ESTIMATE]
+    out[2] = state[ESTIMATE + int(p[0]) // 2]
 
 
 @kernel
@@ -284,7 +180,9 @@ class LQGForceCommand:
     floor ((m/s^2)^-2); ``force_weight``: positive weight of f (N^-2); ``drift_weight``:
     non-negative weight of the story drifts, a scalar or one per story (m^-2); ``measured_floors``:
     1-based floors whose displacement and velocity are measured; ``process_noise_std``,
-    ``displacement_noise_std``, ``velocity_noise_std``: positive noise standard deviations.
+    ``displacement_noise_std``, ``velocity_noise_std``: positive noise standard deviations;
+    ``sensors``: 'ideal' (those floors' x and x') or 'lab' (the stroke and the absolute
+    accelerations, with ``acceleration_noise_std`` and ``stroke_noise_std``).
 
     After construction, ``gain`` is the LQR row K (f_c = -K s), ``kalman_gain`` the L above,
     and ``rejected`` counts non-finite measurements, for which f_c is held and the estimate
@@ -298,7 +196,9 @@ class LQGForceCommand:
                  force_weight=DEFAULT_FORCE_WEIGHT, drift_weight=0.0, measured_floors=(1, 2),
                  process_noise_std=DEFAULT_PROCESS_NOISE_STD,
                  displacement_noise_std=DEFAULT_DISPLACEMENT_NOISE_STD,
-                 velocity_noise_std=DEFAULT_VELOCITY_NOISE_STD):
+                 velocity_noise_std=DEFAULT_VELOCITY_NOISE_STD, sensors='ideal',
+                 acceleration_noise_std=DEFAULT_ACCELERATION_NOISE_STD,
+                 stroke_noise_std=DEFAULT_STROKE_NOISE_STD):
         if not isinstance(structure, ShearBuilding):
             raise check.ConfigError(
                 f'structure must be a ShearBuilding, got {type(structure).__name__}')
@@ -312,10 +212,15 @@ class LQGForceCommand:
         process_std = check.positive('process_noise_std', process_noise_std)
         disp_std = check.positive('displacement_noise_std', displacement_noise_std)
         vel_std = check.positive('velocity_noise_std', velocity_noise_std)
+        if sensors not in SENSOR_SETS:
+            raise check.ConfigError(f'sensors must be one of {", ".join(SENSOR_SETS)}, '
+                                    f'got {sensors!r}')
+        self.sensors = sensors
+        acc_std = check.positive('acceleration_noise_std', acceleration_noise_std)
+        stroke_std = check.positive('stroke_noise_std', stroke_noise_std)
 
         ad, bd = structure.discretise(self.dt)
         a, b = structure.state_matrices()
-        g0, g1 = _ground_foh(structure, self.dt)
 
         # LQR on z = [a; d]: absolute accelerations a = Cz s + dz f and drifts d.
         drift = np.hstack((np.eye(n) - np.eye(n, k=-1), np.zeros((n, n))))
@@ -329,20 +234,16 @@ class LQGForceCommand:
         p = scipy.linalg.solve_discrete_are(ad, bf, q, r, s=cross)
         self.gain = np.linalg.solve(r + bf.T @ p @ bf, bf.T @ p @ ad + cross.T)[0]
 
-        # Steady-state Kalman filter, process noise on every floor's acceleration.
-        index = [i - 1 for i in self.measured_floors] + [n + i - 1 for i in self.measured_floors]
-        cy = np.eye(2 * n)[index]
+        # Steady-state Kalman filter (core.observer), process noise on every floor.
         m = len(self.measured_floors)
-        noise_v = np.diag([disp_std ** 2] * m + [vel_std ** 2] * m)
-        g = _floor_noise_input(structure, self.dt)
-        noise_w = process_std ** 2 * (g @ g.T)
-        prior = scipy.linalg.solve_discrete_are(ad.T, cy.T, noise_w, noise_v)
-        innovation = cy @ prior @ cy.T + noise_v
-        self.kalman_gain = np.linalg.solve(innovation, cy @ prior).T
-        self._params = np.concatenate((
-            (2 * n, 2 * m), ad.ravel(), bd[:, 0], g0, g1, index,
-            self.kalman_gain.T.ravel(), self.gain))
-        self._state = np.zeros(_state_size(2 * n))
+        if self.sensors == 'ideal':
+            output_std = [disp_std] * m + [vel_std] * m
+        else:
+            output_std = [stroke_std] + [acc_std] * n
+        filter_params, self.kalman_gain = kalman_parameters(
+            structure, self.dt, self.sensors, output_std, process_std, self.measured_floors)
+        self._params = np.concatenate((filter_params, self.gain))
+        self._state = np.zeros(state_size(2 * n))
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
         lqg_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3 * n))
@@ -355,7 +256,7 @@ class LQGForceCommand:
     @property
     def estimate(self):
         """Return the current state estimate s_hat = [x; x'] (a copy)."""
-        return self._state[_ESTIMATE:_ESTIMATE + 2 * self.structure.n].copy()
+        return self._state[ESTIMATE:ESTIMATE + 2 * self.structure.n].copy()
 
     _estimate = estimate                    # the name of the attribute it replaces
 
@@ -369,10 +270,10 @@ class LQGForceCommand:
         """Set f_c (N): what a law built on this one (or a test double) commands."""
         self._state[_FORCE_COMMAND] = value
 
-    rejected = state_value(_REJECTED, int, 'Return the number of rejected samples.')
+    rejected = state_value(REJECTED, int, 'Return the number of rejected samples.')
 
     _last_force = state_value(
-        _LAST_FORCE, float, 'Return the force of the last accepted sample (N).')
+        LAST_FORCE, float, 'Return the force of the last accepted sample (N).')
 
     def update(self, measurement):
         """Filter the sample at t_k and return the command force f_c (N) for [t_k, t_k+1]."""

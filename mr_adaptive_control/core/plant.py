@@ -250,6 +250,64 @@ class SensorNoise:
         return bias, np.array(noisy, dtype=np.int64), 0.0 + np.array(scale) * standard
 
 
+class LabSensors:
+    """
+    A shaking-table lab's sensor set: what it measures, with each sensor's errors, seeded.
+
+    Accelerometers on every floor (``abs_acc``, m/s^2) and on the table (``ground_acc``), a
+    stroke transducer (``stroke``, m) and a load cell (``force``, N). Each reading is the true
+    value plus the sensor's constant ``bias`` and Gaussian noise of standard deviation
+    ``noise``, rounded to a multiple of its ``resolution`` (an ADC's step; 0: not rounded);
+    all three are dicts by channel, SI units. What a lab does not measure, the floor
+    displacements and velocities and the stroke rate, is NaN in the sample: the controllers
+    estimate it (:mod:`observer`). Each sample draws n + 3 standard normals, in the order
+    abs_acc (floors 1..n), stroke, force, ground_acc.
+    """
+
+    CHANNELS = ('abs_acc', 'stroke', 'force', 'ground_acc')
+    #: a lab's readings always differ from the true values (the runner records the latter)
+    active = True
+
+    def __init__(self, noise=None, resolution=None, bias=None, seed=0):
+        given = {'noise': noise or {}, 'resolution': resolution or {}, 'bias': bias or {}}
+        unknown = set().union(*given.values()) - set(self.CHANNELS)
+        if unknown:
+            raise check.ConfigError(f'lab sensor must be one of {", ".join(self.CHANNELS)},'
+                                    f' got {", ".join(sorted(unknown))}')
+        self.noise = {c: check.non_negative(f'noise of {c}', given['noise'].get(c, 0.0))
+                      for c in self.CHANNELS}
+        self.resolution = {c: check.non_negative(f'resolution of {c}',
+                                                 given['resolution'].get(c, 0.0))
+                           for c in self.CHANNELS}
+        self.bias = {c: check.finite(f'bias of {c}', given['bias'].get(c, 0.0))
+                     for c in self.CHANNELS}
+        self.seed = int(seed)
+        self.reset()
+
+    def reset(self):
+        """Restart the random sequence."""
+        self._rng = np.random.default_rng(self.seed)
+
+    def read(self, sample):
+        """Return the lab's sample vector of a true one (NaN where nothing is measured)."""
+        n = (sample.size - SAMPLE_X) // 3
+        entries = {'abs_acc': slice(SAMPLE_X + 2 * n, SAMPLE_X + 3 * n),
+                   'stroke': slice(SAMPLE_STROKE, SAMPLE_STROKE + 1),
+                   'force': slice(SAMPLE_FORCE, SAMPLE_FORCE + 1),
+                   'ground_acc': slice(SAMPLE_GROUND, SAMPLE_GROUND + 1)}
+        standard = self._rng.standard_normal(n + 3)
+        drawn = {'abs_acc': standard[:n], 'stroke': standard[n:n + 1],
+                 'force': standard[n + 1:n + 2], 'ground_acc': standard[n + 2:]}
+        out = np.full(sample.size, np.nan)
+        out[SAMPLE_T] = sample[SAMPLE_T]
+        out[SAMPLE_VOLTAGE] = sample[SAMPLE_VOLTAGE]
+        for channel, entry in entries.items():
+            value = sample[entry] + self.bias[channel] + self.noise[channel] * drawn[channel]
+            step = self.resolution[channel]
+            out[entry] = np.round(value / step) * step if step else value
+        return out
+
+
 class VoltageLink:
     """
     Transport faults between the controller and the damper, for robustness studies.
@@ -315,6 +373,8 @@ class Plant:
     Before ``control_start`` (s) the plant applies ``fail_safe_voltage`` whatever it is sent,
     so controllers (and identifiers) may run from t = 0 while control starts later. ``link``
     (a :class:`VoltageLink`) injects delay and loss between controller and damper.
+    ``noise``: the sensors' errors, a :class:`SensorNoise` (the ideal sensor set, every state
+    measured) or a :class:`LabSensors` (a lab's set).
     """
 
     def __init__(self, structure=None, damper=None, ground_motion=None, dt=1e-3,
@@ -393,10 +453,17 @@ class Plant:
         return sample
 
     def measure(self, with_noise=True):
-        """Sensor outputs at t_k (noise and bias applied when configured and asked for)."""
+        """
+        Sensor outputs at t_k (noise and bias applied when configured and asked for).
+
+        With the lab sensor set (``noise`` a :class:`LabSensors`), what the lab reads, unless
+        ``with_noise`` is false: then the true outputs of the ideal set.
+        """
         sample = self._sample_vector()
         if not (with_noise and self.noise.active):
             return Measurement.from_vector(sample)
+        if isinstance(self.noise, LabSensors):
+            return Measurement.from_vector(self.noise.read(sample))
         n = self.structure.n
         x = self.noise.apply('x', sample[SAMPLE_X:SAMPLE_X + n])
         xd = self.noise.apply('xd', sample[SAMPLE_X + n:SAMPLE_X + 2 * n])
