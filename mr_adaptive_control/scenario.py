@@ -37,9 +37,10 @@ def noise_levels(fraction, values, record=None, dt=1e-3):
     Return sensor noise std of each channel = ``fraction`` x its peak in a passive-off run.
 
     The channels are those of the values' sensor set (``noise.*``, or ``lab.noise.*`` for
-    the lab set, whose resolution and bias stay as the values give them). ``values`` are a scenario's parameter values (:func:`strategies.scenario_values`); the
-    passive-off run plays their record (or ``record``, see builders.ground_motion) without
-    noise, over the default duration.
+    the lab set, whose resolution and bias stay as the values give them). ``values`` are a
+    scenario's parameter values (:func:`strategies.scenario_values`); the passive-off run
+    plays their record (or ``record``, see builders.ground_motion) without noise, over the
+    default duration.
     """
     if not 0.0 <= fraction < 1.0:
         raise ConfigError(f'noise must be in [0, 1), got {fraction}')
