@@ -149,13 +149,20 @@ class SensorEncoder:
     ``floors``: the floors' joint names; ``stroke_name``: the entry after them in the state
     message (stroke in position, stroke rate in velocity); ``voltage_name``: the applied-voltage
     entry; ``bundle``: the names of the bundle's position vector (the sample vector without t).
-    ``topics.MeasurementEncoder`` gives them the contract's names.
+    ``topics.MeasurementEncoder`` gives them the contract's names. ``lab``: the lab sensor
+    set's sample (NaN where nothing is measured): the state message has the stroke entry
+    only, without velocity; the bundle keeps its layout, with the NaNs.
     """
 
-    def __init__(self, floors, stroke_name, voltage_name, bundle, frame_id='ground'):
+    def __init__(self, floors, stroke_name, voltage_name, bundle, frame_id='ground',
+                 lab=False):
         floors = list(floors)
-        self._state = JointStateEncoder(floors + [stroke_name], frame_id,
-                                        n_velocity=len(floors) + 1)
+        self.lab = bool(lab)
+        if self.lab:
+            self._state = JointStateEncoder([stroke_name], frame_id)
+        else:
+            self._state = JointStateEncoder(floors + [stroke_name], frame_id,
+                                            n_velocity=len(floors) + 1)
         self._acc = JointStateEncoder(floors, frame_id)
         self._ground = Vector3StampedEncoder(frame_id)
         self._force = Vector3StampedEncoder('damper')
@@ -174,11 +181,15 @@ class SensorEncoder:
         As the raw decoders give them: a float for the two Vector3 messages, a (position,
         velocity) pair of float tuples for a JointState.
         """
-        position = meas.x.tolist()
-        position.append(meas.stroke)
-        velocity = meas.xd.tolist()
-        velocity.append(meas.stroke_rate)
-        return (float(meas.ground_acc), (tuple(position), tuple(velocity)),
+        if self.lab:
+            state = ((float(meas.stroke),), ())
+        else:
+            position = meas.x.tolist()
+            position.append(meas.stroke)
+            velocity = meas.xd.tolist()
+            velocity.append(meas.stroke_rate)
+            state = (tuple(position), tuple(velocity))
+        return (float(meas.ground_acc), state,
                 (tuple(meas.abs_acc.tolist()), ()), float(meas.force),
                 ((float(meas.voltage),), ()))
 

@@ -504,7 +504,7 @@ NODES = {
     + _prefixed('inverse') + _OBSERVED,
     'lqg_controller': _SAMPLE_NODE + _STRUCTURE + _prefixed('lqg') + ('voltage_law',)
     + _OBSERVER,
-    'constant_voltage': _SAMPLE_NODE + ('voltage', 'v_max'),
+    'constant_voltage': _SAMPLE_NODE + ('voltage', 'v_max', 'sensors'),
     'graph': ('nodes',),
     'recorder': ('out', 'topics', 'compression', 'max_bag_size', 'max_bag_duration',
                  'flush_interval', 'queue_depth', 'scenario', 'run_parameters',

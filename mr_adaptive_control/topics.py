@@ -309,6 +309,54 @@ def measurement_from_values(t, values):
     return Measurement.from_vector(np.array(sample, dtype=float))
 
 
+def lab_measurement_from_values(t, values):
+    """
+    Return the Measurement at ``t`` of the lab sensor set's topics, or None.
+
+    The lab's ``/structure/state`` carries the stroke only (from the bundle: its last
+    position); the floors come from ``/structure/acceleration``, which is needed, as are
+    ``/ground/acceleration`` and ``/damper/force``. The sample has NaN where a lab measures
+    nothing (x, x', the stroke rate: :class:`core.observer.StateObserver` estimates them).
+    None means malformed or non-finite input.
+    """
+    position = values[_STATE][0]
+    acc = values.get(_ACC)
+    if not position or acc is None or not acc[0] or _GROUND not in values \
+            or _FORCE not in values:
+        return None
+    acc = acc[0]
+    n = len(acc)
+    applied = values.get(_APPLIED)
+    applied = (applied[0][0] if len(applied[0]) == 1 else math.nan) if applied is not None \
+        else 0.0
+    measured = (t, values[_GROUND], values[_FORCE], position[-1], applied, *acc)
+    if not _isfinite(sum(measured)):
+        return None
+    unmeasured = (math.nan,) * n
+    return Measurement.from_vector(np.array(
+        (*measured[:4], math.nan, applied, *unmeasured, *unmeasured, *acc), dtype=float))
+
+
+def lab_measurement_problem(values):
+    """Return what is wrong with values :func:`lab_measurement_from_values` refused."""
+    missing = [name for name in (_ACC, _GROUND, _FORCE) if name not in values]
+    if missing:
+        return f'the lab sensor set needs {", ".join(missing)} too'
+    position = values[_STATE][0]
+    if not position:
+        return f'malformed {_STATE}: no damper_stroke position'
+    if not values[_ACC][0]:
+        return f'malformed {_ACC}: no floor'
+    applied = values.get(_APPLIED)
+    if applied is not None and len(applied[0]) != 1:
+        return f'malformed {_APPLIED}: {len(applied[0])} positions (wanted 1)'
+    finite = {_STATE: _isfinite(position[-1]), _ACC: all(map(_isfinite, values[_ACC][0])),
+              _APPLIED: applied is None or _isfinite(applied[0][0]),
+              _GROUND: _isfinite(values[_GROUND]), _FORCE: _isfinite(values[_FORCE])}
+    bad = [name for name, ok in finite.items() if not ok]
+    return f'non-finite value in {", ".join(bad) or "the sample time"}'
+
+
 def estimate_from_values(values, sigma_2):
     """
     Return the DamperEstimate in {topic name: value}, or what is wrong with it (a phrase).
@@ -337,6 +385,9 @@ def measurement_problem(values, bundle=False):
     if bundle and n < 1:
         return (f'malformed {STRUCTURE_MEASUREMENT.name} (wanted {_BUNDLE_SCALARS} + 3 n '
                 f'positions, n >= 1)')
+    if len(position) == 1 and not velocity:
+        return (f'{_STATE} has the stroke only: the plant has the lab sensor set (set '
+                'sensors: lab here too)')
     if n < 1 or len(velocity) != n + 1:
         return (f'malformed {_STATE}: {len(position)} positions and {len(velocity)} '
                 f'velocities (wanted n + 1 of each, n >= 1 floors)')
@@ -390,5 +441,6 @@ class MeasurementEncoder(cdr.SensorEncoder):
     (what this process's subscriptions get); ``n`` floors.
     """
 
-    def __init__(self, n, frame_id='ground'):
-        super().__init__(floor_names(n), STROKE_NAME, VOLTAGE_NAME, bundle_names(n), frame_id)
+    def __init__(self, n, frame_id='ground', lab=False):
+        super().__init__(floor_names(n), STROKE_NAME, VOLTAGE_NAME, bundle_names(n), frame_id,
+                         lab)

@@ -46,13 +46,18 @@ def _offline(strategy, params):
     ('adaptive', False, {}), ('lqg', False, {}), ('clipped-optimal', False, {}),
     ('adaptive', True, {}), ('lqg', True, {}),
     ('adaptive', False, {'reference.command_limit': True, 'reference.anti_windup': True,
-                         'inverse.voltage_filter': 0.02})])
+                         'inverse.voltage_filter': 0.02}),
+    ('adaptive', False, {'sensors': 'lab'}), ('lqg', True, {'sensors': 'lab'}),
+    ('clipped-optimal', False, {'sensors': 'lab'})])
 def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
     """
-    Also with sensor_bundle, and with the reference's damper limits and the voltage lag.
+    Also with sensor_bundle, with the reference's damper limits and the voltage lag, and with
+    the lab sensor set.
 
     With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
-    limits the reference controller reads /damper/estimate too.
+    limits the reference controller reads /damper/estimate too. With the lab set the topics
+    carry the lab's readings: the graph's equal those of the offline plant driven by the
+    offline run's voltages (x, x' and the stroke rate are not published).
     """
     node_params = ({'lqg_controller': {'voltage_law': 'clipped_optimal'}}
                    if strategy == 'clipped-optimal' else {})
@@ -63,13 +68,18 @@ def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
         params = {name: dict(node.params) for name, node in graph.nodes.items()}
         counters = graph.plant.counters()
     assert counters['timeouts'] == 0 and counters['on_time'] == round(DURATION / DT)
-    offline = runner.run(*_offline(strategy, params), DURATION)
+    plant, controller = _offline(strategy, params)
+    offline = runner.run(plant, controller, DURATION)
     assert np.max(offline.voltage) > 0.0        # the loop did act
-    worst = max(float(np.max(np.abs(getattr(result, f) - getattr(offline, f))))
-                for f in FIELDS)
+    fields = FIELDS
+    expected = {field: getattr(offline, field) for field in FIELDS}
+    if options.get('sensors') == 'lab':
+        fields = ('abs_acc', 'ground_acc', 'force', 'voltage', 'stroke')
+        expected.update(_lab_readings(plant, offline.voltage))
+    worst = max(float(np.max(np.abs(getattr(result, f) - expected[f]))) for f in fields)
     print(f'{strategy}: largest |graph - offline| over the histories: {worst}')
-    for field in FIELDS:
-        a, b = getattr(result, field), getattr(offline, field)
+    for field in fields:
+        a, b = getattr(result, field), expected[field]
         scale = max(float(np.max(np.abs(b))), 1e-300)
         assert float(np.max(np.abs(a - b))) <= 1e-9 * scale, field
     shared = [key for key in offline.telemetry if key in result.telemetry]
@@ -78,6 +88,18 @@ def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
         a, b = result.telemetry[key], offline.telemetry[key]
         scale = max(float(np.max(np.abs(b))), 1e-300)
         assert float(np.max(np.abs(a - b))) <= 1e-9 * scale, key
+
+
+def _lab_readings(plant, voltages):
+    """Return the lab's readings of ``plant`` driven again from rest by ``voltages``."""
+    plant.reset()
+    readings = []
+    for voltage in voltages:
+        readings.append(plant.measure())
+        plant.step(voltage)
+    return {'abs_acc': np.array([m.abs_acc for m in readings]),
+            **{f: np.array([getattr(m, f) for m in readings])
+               for f in ('ground_acc', 'force', 'stroke')}}
 
 
 SHORT = {'excitation.time_scale': 5.0, 'excitation.delay': 0.1, 'control_start': 0.1}

@@ -158,7 +158,7 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
             command = constant
         elif law == CLIPPED:
             fc = _force_law(LQG, force_state, force_params, seen, -np.inf, np.inf, row)
-            command = clipped_voltage(fc, seen, constant)
+            command = clipped_voltage(fc, seen, constant, force_params)
             out_state[0] = command
             row[-1] = command
         else:

@@ -69,10 +69,10 @@ import scipy.linalg
 from mr_adaptive_control.core import validation as check
 from mr_adaptive_control.core.jit import kernel, state_value
 from mr_adaptive_control.core.observer import (ESTIMATE, kalman_commit, kalman_correct,
-                                               kalman_parameters, LAST_FORCE, OUTPUT,
-                                               parameters_end, REJECTED, SENSOR_SETS,
+                                               kalman_parameters, LAST_FORCE, measured_finite,
+                                               OUTPUT, parameters_end, REJECTED, SENSOR_SETS,
                                                state_size)
-from mr_adaptive_control.core.signals import (all_finite, Controller, finite_sample,
+from mr_adaptive_control.core.signals import (all_finite, Controller,
                                               SAMPLE_FORCE, SAMPLE_X)
 from mr_adaptive_control.core.structure import ShearBuilding
 
@@ -163,9 +163,14 @@ def lqg_telemetry(state, p, out):
 
 
 @kernel
-def clipped_voltage(force_command, sample, v_max):
-    """Return v_max H((f_c - f) f) for the sample's force f; 0 V for a non-finite sample."""
-    if not finite_sample(sample):
+def clipped_voltage(force_command, sample, v_max, p):
+    """
+    Return v_max H((f_c - f) f) for the sample's force f.
+
+    0 V for a sample the law's filter (parameters ``p``) cannot read: one with a non-finite
+    measured value.
+    """
+    if not measured_finite(p, sample):
         return 0.0
     force = sample[SAMPLE_FORCE]
     return v_max if (force_command - force) * force > 0.0 else 0.0
@@ -305,7 +310,8 @@ class ClippedOptimalController(Controller):
         # one slot, so that the compiled closed loop can hold it too
         self._state = np.zeros(1)
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
-        clipped_voltage(0.0, np.zeros(SAMPLE_X + 3), self.v_max)
+        clipped_voltage(0.0, np.zeros(SAMPLE_X + 3 * command.structure.n), self.v_max,
+                        command._params)
 
     voltage = state_value(0, float, 'Return the last voltage command, in V.')
 
@@ -317,7 +323,8 @@ class ClippedOptimalController(Controller):
     def update(self, measurement):
         """Return v_max or 0 V for [t_k, t_k+1]."""
         fc = self.command.update(measurement)
-        self._state[0] = clipped_voltage(float(fc), measurement.vector, self.v_max)
+        self._state[0] = clipped_voltage(float(fc), measurement.vector, self.v_max,
+                                         self.command._params)
         return self.voltage
 
     def telemetry(self):

@@ -188,7 +188,7 @@ def _predict(state, p, source, target, force, ground_before, ground, held):
 
 
 @kernel(inline='always')
-def _measured_finite(p, sample):
+def measured_finite(p, sample):
     """Return whether the values the filter reads (x''_g, f and its outputs) are finite."""
     if p[2] > 0.0:
         return finite_sample(sample)
@@ -211,7 +211,7 @@ def kalman_correct(state, p, sample):
     with a non-finite measured value is counted rejected; -1 is returned then. The products
     are loops summed in index order.
     """
-    if not _measured_finite(p, sample):
+    if not measured_finite(p, sample):
         state[REJECTED] += 1.0
         if state[_STARTED] > 0.0:
             state[_MISSED] += 1.0

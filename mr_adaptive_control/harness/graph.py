@@ -281,6 +281,8 @@ class Graph:
         Rows are samples 0..N-1 (N = the plant's steps); ``voltage[k]`` is the voltage the
         plant applied over [t_k, t_k+1] (``/damper/applied_voltage`` stamped t_k+1);
         telemetry holds ``force_command`` and the named entries of the state topics collected.
+        With the lab sensor set the histories are the lab's readings, as the topics carry
+        them: x, xd and stroke_rate NaN (not measured).
         """
         plant = self.plant
         steps = plant.steps
@@ -313,6 +315,10 @@ class Graph:
                 for i, key in enumerate(names):
                     telemetry[key] = values[:steps, i]
         t = np.arange(steps) * plant.sample_clock.dt
+        if plant.params['sensors'] == 'lab':
+            # the stroke alone on /structure/state: the floors' columns are not measured
+            state = np.hstack((np.full((steps + 1, n), np.nan), state[:, -1:]))
+            state_vel = np.full((steps + 1, n + 1), np.nan)
         return RunResult(t=t, x=state[:steps, :n], xd=state_vel[:steps, :n],
                          abs_acc=acc[:steps, :n], ground_acc=ground[:steps, 0],
                          force=force[:steps, 0], voltage=applied[1:steps + 1, 0],

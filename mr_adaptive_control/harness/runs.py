@@ -16,6 +16,7 @@ from mr_adaptive_control import builders, scenario, strategies
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.bag.offline import run_bag_name
 from mr_adaptive_control.core.runner import RunResult
+from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.harness.graph import Graph
 from mr_adaptive_control.nodes.recorder import RecorderNode
 
@@ -63,6 +64,9 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     TimeoutError.
     """
     values = strategies.scenario_values(strategy, **overrides)
+    if values['sensors'] == 'lab':
+        raise ConfigError('sensors: lab: the graph\'s topics carry the lab\'s readings, not '
+                          'the response its metrics need (run it offline, or record a bag)')
     clock = T.SampleClock.from_rate(values['rate_hz'])
     if duration is None:
         duration = scenario.default_duration(builders.build_plant(values, clock.dt))

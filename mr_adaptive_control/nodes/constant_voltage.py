@@ -16,6 +16,8 @@ class ConstantVoltageNode(SampleNode):
     """Publish ``voltage`` on /damper/voltage for every plant sample."""
 
     SCHEMA = 'constant_voltage'
+    # its voltage reads no sensor (it still checks the lab set's samples it answers)
+    OBSERVES = False
 
     def build(self, values):
         """Return the ConstantVoltage controller."""

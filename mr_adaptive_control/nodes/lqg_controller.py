@@ -25,6 +25,8 @@ class LQGControllerNode(ReferenceControllerNode):
 
     SCHEMA = 'lqg_controller'
     STATE_TOPIC = T.LQG_STATE
+    # with the lab sensor set the law's own Kalman filter reads the lab's sensors
+    OBSERVES = False
 
     def build(self, values):
         """Return (LQGForceCommand, ClippedOptimalController or None)."""

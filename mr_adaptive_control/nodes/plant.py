@@ -108,7 +108,8 @@ class PlantNode(ManagedNode):
                      for topic in published}
         self._sensor_pubs = tuple(self.pubs[topic.name] for topic in T.MEASUREMENT_TOPICS)
         self._bundle_pub = self.pubs.get(T.STRUCTURE_MEASUREMENT.name)
-        self._encoder = T.MeasurementEncoder(self.plant.structure.n)
+        self._encoder = T.MeasurementEncoder(self.plant.structure.n,
+                                             lab=self.params['sensors'] == 'lab')
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, T.CLOCK.name, T.CLOCK.qos)
         self.run_pub = self.create_publisher(T.message_class(T.PLANT_RUNNING),

@@ -45,7 +45,7 @@ import time
 
 from rclpy.clock import Clock, ClockType
 
-from mr_adaptive_control import cdr, params
+from mr_adaptive_control import builders, cdr, params
 from mr_adaptive_control import topics as T
 from mr_adaptive_control.core.jit import carry_state
 from mr_adaptive_control.nodes import intra, parameters
@@ -121,6 +121,11 @@ class SampleNode(ManagedNode):
     and, in real time, the watchdog) and ``compute(k, meas, parts, held)``, which returns the
     values and publishes nothing: the base class encodes and publishes them stamped t_k.
 
+    Sensors: with ``sensors: lab`` the node reads all five sensor topics of the lab set (the
+    stroke only on ``/structure/state``) and, if ``OBSERVES``, hands ``compute`` the sample
+    with x, x' and the stroke rate estimated by the state observer (``core.observer``; reset
+    at each new run), as the offline runner does.
+
     Lifecycle: configure builds the core objects, the outputs' publishers and the
     subscriptions; activate starts the watchdog and lets samples through (a re-activated node
     starts afresh, as at a new run); deactivate publishes the fail-safe voltage once (voltage
@@ -141,6 +146,7 @@ class SampleNode(ManagedNode):
     SENSORS = T.MEASUREMENT_TOPICS
     SECONDARY = ()
     WANTS_MEASUREMENT = True
+    OBSERVES = True
 
     def __init__(self, name=None, **kwargs):
         super().__init__(name or self.SCHEMA, self.SCHEMA, **kwargs)
@@ -201,11 +207,15 @@ class SampleNode(ManagedNode):
         """Build the core objects (kernels warmed up), the outputs and the subscriptions."""
         self.active_values = dict(self.params)
         self.core = self.build(self.active_values)
+        self.lab = self.active_values.get('sensors') == 'lab'
+        self.observer = (builders.build_observer(self.active_values, self.sample_clock.dt)
+                         if self.lab and self.OBSERVES else None)
         self.outputs = tuple(self.outputs_of(self.active_values))
         for output in self.outputs:
             output.pub = self.publisher_for(output.topic)
         self.voltage_output = self.output(T.VOLTAGE)
-        sensors = list(self.SENSORS) if self.WANTS_MEASUREMENT else []
+        sensors = [] if not self.WANTS_MEASUREMENT else list(
+            T.MEASUREMENT_TOPICS if self.lab else self.SENSORS)
         if sensors and T.STRUCTURE_STATE not in sensors:
             sensors.insert(0, T.STRUCTURE_STATE)
         required = [t.name for t in sensors]
@@ -342,6 +352,8 @@ class SampleNode(ManagedNode):
             return
         self.active_values = dict(self.params)
         self.core = self.build(self.active_values)
+        if self.observer is not None:
+            self.observer.reset()
         self.run_end_k = None
         self.last_k = k - 1
         self.last_sample_wall = time.monotonic()    # the watchdog guards the new run from now
@@ -442,10 +454,7 @@ class SampleNode(ManagedNode):
             if stale:
                 reason = f'stale input {", ".join(sorted(stale))} at sample {k}: fail-safe'
         if self.WANTS_MEASUREMENT and reason is None:
-            meas = T.measurement_from_values(self.sample_clock.t(k), parts)
-            if meas is None:
-                problem = T.measurement_problem(parts, self.params['sensor_bundle'])
-                reason = f'{problem} at sample {k}: fail-safe'
+            meas, reason = self._measurement(k, parts)
         self.sample_warning = None
         values = None
         if reason is None:
@@ -475,6 +484,24 @@ class SampleNode(ManagedNode):
             diag.report(ERROR, reason)
         if self.run_end_k is not None and k >= self.run_end_k:
             self._end_run()
+
+    def _measurement(self, k, parts):
+        """Return (the Measurement of sample k, None) or (None, why it is refused)."""
+        t = self.sample_clock.t(k)
+        if not self.lab:
+            meas = T.measurement_from_values(t, parts)
+            if meas is None:
+                problem = T.measurement_problem(parts, self.params['sensor_bundle'])
+                return None, f'{problem} at sample {k}: fail-safe'
+            return meas, None
+        meas = T.lab_measurement_from_values(t, parts)
+        if meas is None:
+            return None, f'{T.lab_measurement_problem(parts)} at sample {k}: fail-safe'
+        if self.observer is not None:
+            meas = self.observer.update(meas)
+            if not meas.is_finite():
+                return None, f'the state observer could not use sample {k}: fail-safe'
+        return meas, None
 
     def publish_outputs(self, k, values):
         """Publish ``values`` (one per output; None: nothing on that one) stamped t_k."""
