@@ -51,8 +51,7 @@ def _offline(strategy, params):
     ('clipped-optimal', False, {'sensors': 'lab'})])
 def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
     """
-    Also with sensor_bundle, with the reference's damper limits and the voltage lag, and with
-    the lab sensor set.
+    Also with sensor_bundle, the reference's damper limits and the voltage lag, the lab set.
 
     With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
     limits the reference controller reads /damper/estimate too. With the lab set the topics

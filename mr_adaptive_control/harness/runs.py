@@ -65,7 +65,7 @@ def run_graph(strategy, overrides, duration=None, bag_dir=None, timeout=None):
     """
     values = strategies.scenario_values(strategy, **overrides)
     if values['sensors'] == 'lab':
-        raise ConfigError('sensors: lab: the graph\'s topics carry the lab\'s readings, not '
+        raise ConfigError("sensors: lab: the graph's topics carry the lab's readings, not "
                           'the response its metrics need (run it offline, or record a bag)')
     clock = T.SampleClock.from_rate(values['rate_hz'])
     if duration is None:
