@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from mr_adaptive_control import topics as T
+from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.harness import Graph
 from mr_adaptive_control.harness.runs import run_graph
-from mr_adaptive_control.core.validation import ConfigError
 from mr_adaptive_control.nodes.diagnostics import ERROR
 
 SCENARIO = {'excitation.time_scale': 5.0, 'control_start': 0.05, 'duration': 0.1}
