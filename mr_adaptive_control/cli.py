@@ -38,7 +38,8 @@ def _scenario_overrides(args):
         damper=args.damper, excitation=args.excitation, scale=args.scale,
         time_scale=args.time_scale, delay=args.delay, control_start=args.control_start,
         structure_error=args.structure_error, seed=args.seed, noise=args.noise,
-        voltage_delay=args.voltage_delay, voltage_drop=args.voltage_drop)
+        voltage_delay=args.voltage_delay, voltage_drop=args.voltage_drop,
+        sensors=args.sensors)
 
 
 def _write_run(out_dir, result, metrics):
@@ -321,6 +322,9 @@ def _add_scenario_options(parser):
                         help="relative error of the controllers' nominal k, c, m (e.g. 0.3)")
     parser.add_argument('--seed', type=int, default=0,
                         help='seed of the sensor noise and of the fault injection')
+    parser.add_argument('--sensors', choices=('ideal', 'lab'), default='ideal',
+                        help='the sensor set: ideal (every state measured) or lab '
+                             '(accelerations, stroke, force; the rest estimated)')
     parser.add_argument('--noise', type=float, default=0.0,
                         help="sensor noise std as a fraction of each signal's passive-off peak")
     parser.add_argument('--voltage-delay', type=int, default=0,

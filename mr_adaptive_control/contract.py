@@ -92,7 +92,8 @@ STRUCTURE_STATE = Topic(
     '/structure/state', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'plant',
     'floor displacements (position, m) and velocities (velocity, m/s) relative to the ground,'
     ' names floor_1..floor_n, then damper_stroke: the damper displacement (m) and stroke rate'
-    ' (m/s), the x and dx/dt of eqs. (1)-(2)')
+    ' (m/s), the x and dx/dt of eqs. (1)-(2); with sensors: lab only damper_stroke, position'
+    ' only (what a lab measures)')
 STRUCTURE_ACCELERATION = Topic(
     '/structure/acceleration', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'plant',
     'absolute floor accelerations in position (m/s^2), names floor_1..floor_n')
@@ -116,7 +117,8 @@ STRUCTURE_MEASUREMENT = Topic(
     'the five sensor topics of sample k in one message, for controllers in other processes'
     ' (sensor_bundle): in position ground_acceleration, damper_force, damper_stroke,'
     ' damper_stroke_rate, damper_applied_voltage, then floor_i_displacement, floor_i_velocity,'
-    ' floor_i_absolute_acceleration for i = 1..n (SI units as on the five topics)')
+    ' floor_i_absolute_acceleration for i = 1..n (SI units as on the five topics; with'
+    ' sensors: lab NaN where the lab measures nothing)')
 DAMPER_ESTIMATE = Topic(
     '/damper/estimate', 'sensor_msgs/msg/JointState', SAMPLE_QOS, 'damper_identifier',
     'identifier output in position: theta_1..theta_5, sigma_a, sigma_0, sigma_1, sigma_0_a_0,'

@@ -62,7 +62,8 @@ def noise_levels(fraction, values, record=None, dt=1e-3):
 def scenario_overrides(damper='seed', excitation='el-centro', scale=1.0,
                        time_scale=DEFAULT_TIME_SCALE, delay=None,
                        control_start=DEFAULT_CONTROL_START, structure_error=0.0, seed=0,
-                       noise=0.0, voltage_delay=0, voltage_drop=0.0, record=None):
+                       noise=0.0, voltage_delay=0, voltage_drop=0.0, record=None,
+                       sensors='ideal'):
     """
     Return the parameter values (keys as the ROS parameters) of a scenario's options.
 
@@ -70,7 +71,8 @@ def scenario_overrides(damper='seed', excitation='el-centro', scale=1.0,
     relative error of the controllers' nominal k, c, m (the plant stays the paper's
     structure), ``noise`` the sensor noise std as a fraction of each signal's passive-off peak
     (:func:`noise_levels`, on ``record`` if given), ``seed`` that of the noise and of the
-    voltage faults, ``delay`` the zeros before the record (default: ``control_start``).
+    voltage faults, ``delay`` the zeros before the record (default: ``control_start``),
+    ``sensors`` the sensor set (with 'lab', ``noise`` sets the lab sensors' noise).
     """
     factor = 1.0 + structure_error
     if factor <= 0.0:
@@ -100,6 +102,7 @@ def scenario_overrides(damper='seed', excitation='el-centro', scale=1.0,
         'fault.voltage_delay': voltage_delay,
         'fault.voltage_drop': voltage_drop,
         'fault.seed': seed,
+        'sensors': sensors,
     }
     if noise:
         values = strategies.scenario_values('passive-off', **overrides)

@@ -90,6 +90,9 @@ def _inputs(bag):
     if STROKE_NAME not in state.names:
         raise BagError(f'{bag.path}: {STATE} has no {STROKE_NAME} entry')
     column = state.names.index(STROKE_NAME)
+    if state.velocity.shape[1] <= column and len(state.names) == 1:
+        raise BagError(f'{bag.path}: {STATE} has the stroke only (a run with the lab sensor '
+                       'set): identify needs the measured stroke rate')
     if state.velocity.shape[1] <= column or applied.position.shape[1] < 1:
         raise BagError(f'{bag.path}: {STATE} has no {STROKE_NAME} velocity or {APPLIED} is'
                        ' empty')

@@ -135,9 +135,11 @@ def _hysteresis(plt, runs, title):
             continue
         _, (i_s, i_f) = aligned(state, force)
         column = state.names.index('damper_stroke')
-        stroke, rate = state.position[i_s, column], state.velocity[i_s, column]
-        axes[0].plot(rate, force.value[i_f], lw=0.6, label=run.label)
-        axes[1].plot(stroke * 1e3, force.value[i_f], lw=0.6, label=run.label)
+        if state.velocity.shape[1] > column:        # the lab sensor set has no stroke rate
+            axes[0].plot(state.velocity[i_s, column], force.value[i_f], lw=0.6,
+                         label=run.label)
+        axes[1].plot(state.position[i_s, column] * 1e3, force.value[i_f], lw=0.6,
+                     label=run.label)
     axes[0].set_xlabel("stroke rate x' (m/s)")
     axes[1].set_xlabel('stroke x (mm)')
     for ax in axes:
