@@ -45,7 +45,7 @@ def rms(values, axis=0):
 
 
 def true_sample(seed=0):
-    """A sample vector of N floors with every entry finite and distinct."""
+    """Return a sample vector of N floors, every entry finite and distinct."""
     rng = np.random.default_rng(seed)
     sample = rng.normal(0.0, 1.0, SAMPLE_X + 3 * N)
     sample[SAMPLE_T] = 0.25
@@ -112,7 +112,7 @@ def test_lab_sensors_draw_n_plus_3_normals_per_sample_in_channel_order():
 
 
 def test_lab_sensors_are_reproducible_by_seed():
-    noise = {c: 0.1 for c in LabSensors.CHANNELS}
+    noise = dict.fromkeys(LabSensors.CHANNELS, 0.1)
     sample = true_sample()
     first = LabSensors(noise=noise, seed=3)
     again = LabSensors(noise=noise, seed=3)
@@ -156,8 +156,8 @@ def test_the_plant_publishes_only_what_the_lab_measures():
     read, true = plant.measure().vector, plant.measure(with_noise=False).vector
     assert np.all(np.isnan(read[UNMEASURED])) and np.all(np.isfinite(true))
     for channel, entry in ENTRIES.items():
-        assert np.all(np.isfinite(read[entry])) and not np.array_equal(read[entry],
-                                                                      true[entry]), channel
+        assert np.all(np.isfinite(read[entry])), channel
+        assert not np.array_equal(read[entry], true[entry]), channel
 
 
 # -- the observer in the closed loop --------------------------------------------------------
