@@ -259,7 +259,7 @@ def _independent_ideal_lqg(structure, law, values, samples):
 
 
 def test_ideal_lqg_law_is_its_documented_filter():
-    """f_c of the ideal set against the module doc's equations, on a passive-on run."""
+    """f_c of the ideal set against the module doc's equations, the plant held at 1 V."""
     values = strategies.scenario_values('lqg', **scenario.EL_CENTRO)
     command, _ = builders.build_lqg(values, DT)
     assert command.sensors == 'ideal'
