@@ -330,26 +330,85 @@ def test_the_robustness_study_reproduces_the_readme_table(tmp_path):
         assert cli._number(row['peak_force_command'], '.0f') == peak
 
 
+_SENSOR_TABLE = 'Sensor noise (`mrac study config/studies/noise.yaml`'
+_SENSOR_STRATEGIES = {'fully adaptive': 'adaptive', 'LQG + inverse': 'lqg',
+                      'clipped-optimal': 'clipped-optimal', 'passive-on': 'passive-on',
+                      'passive-off': 'passive-off'}
+
+
+def _sensor_table():
+    """Return the README's noise and lab-set rows: (label, lag, peak cells, RMS cells)."""
+    section = _readme_from(_SENSOR_TABLE)
+    expected = re.findall(r'^\| (fully adaptive|LQG \+ inverse|clipped-optimal|passive-on|'
+                          r'passive-off)(, `inverse.voltage_filter: 0.02`)?'
+                          r'(?: \(reads no sensor\))? \| ([\d. /]+) \| ([\d. /]+) \|$',
+                          section, re.M)
+    assert len(expected) == 7
+    return [(label, lag, peak.split(' / '), rms.split(' / '))
+            for label, lag, peak, rms in expected]
+
+
+def _worst(rows, strategy, variant, criterion):
+    """Return the worst (largest) ``criterion`` of a strategy's variant over the rows."""
+    return max(row[criterion] for row in rows
+               if row['strategy'] == strategy and row['variant'] == variant)
+
+
 @pytest.mark.slow
 def test_the_noise_study_reproduces_the_readme_table(tmp_path):
-    """The README's sensor-noise table: the worst J over records and seeds, per strategy."""
-    section = _readme_from('Sensor noise (`mrac study config/studies/noise.yaml`')
-    expected = re.findall(r'^\| (fully adaptive|LQG \+ inverse|clipped-optimal|passive-on)'
-                          r'(, `inverse.voltage_filter: 0.02`)?(?: \(reads no sensor\))? '
-                          r'\| ([\d. /]+) \| ([\d. /]+) \|$', section, re.M)
-    assert len(expected) == 6
+    """The README's sensor table, its first three columns: the worst J over records, seeds."""
     outcome = command.run(load_study('noise'), str(tmp_path / 'noise'), workers=2)
     assert not outcome['failed']
-    strategies = {'fully adaptive': 'adaptive', 'LQG + inverse': 'lqg',
-                  'clipped-optimal': 'clipped-optimal', 'passive-on': 'passive-on'}
-    for label, lag, peak, rms in expected:
+    for label, lag, peak, rms in _sensor_table():
         variants = [f'{v}, 20 ms lag' if lag else v
                     for v in ('noise-free', 'noise 1 %', 'noise 3 %')]
-        for cell, criterion in ((peak, 'J_peak_accel'), (rms, 'J_rms_accel')):
-            worst = [max(row[criterion] for row in outcome['rows']
-                         if row['strategy'] == strategies[label] and row['variant'] == variant)
+        for cells, criterion in ((peak, 'J_peak_accel'), (rms, 'J_rms_accel')):
+            worst = [_worst(outcome['rows'], _SENSOR_STRATEGIES[label], variant, criterion)
                      for variant in variants]
-            assert cell == ' / '.join(f'{w:.2f}' for w in worst), (label, lag, criterion)
+            assert cells[:3] == [f'{w:.2f}' for w in worst], (label, lag, criterion)
+
+
+@pytest.mark.slow
+def test_the_lab_study_reproduces_the_readme_table_and_the_lag_keeps_the_lab_set_close(
+        tmp_path):
+    """
+    The sensor table's ideal and lab columns, and what the README says of them.
+
+    With the 20 ms lag the adaptive loop's peak and RMS at every floor stay within 10 % (the
+    issue's bound; measured 6.4 %) of its ideal-sensor values on both records and every
+    realisation; without it the floor-1 peak grows (measured 2.2-2.7x on El Centro). Its RMS
+    is below LQG's (same sensors) at every floor on El Centro, not on Kanai-Tajimi floors 2-3.
+    """
+    outcome = command.run(load_study('lab'), str(tmp_path / 'lab'), workers=2)
+    assert not outcome['failed']
+    rows = outcome['rows']
+    for label, lag, peak, rms in _sensor_table():
+        suffix = ', 20 ms lag' if lag else ''
+        for cells, criterion in ((peak, 'J_peak_accel'), (rms, 'J_rms_accel')):
+            worst = [_worst(rows, _SENSOR_STRATEGIES[label], variant + suffix, criterion)
+                     for variant in ('ideal', 'lab')]
+            assert [cells[0], cells[3]] == [f'{w:.2f}' for w in worst], (label, lag, criterion)
+
+    def run(strategy, variant, record, seed):
+        return next(r for r in rows if (r['strategy'], r['variant'], r['record'], r['seed'])
+                    == (strategy, variant, record, seed))
+    records = sorted({row['record'] for row in rows})
+    ratios, unlagged = [], []
+    for record in records:
+        for seed in (0, 1, 2):
+            for suffix in ('', ', 20 ms lag'):
+                ideal = run('adaptive', 'ideal' + suffix, record, seed)
+                lab = run('adaptive', 'lab' + suffix, record, seed)
+                lqg = run('lqg', 'lab' + suffix, record, seed)
+                for i in (1, 2, 3):
+                    ratio = [lab[f'measure.{m}_accel_{i}'] / ideal[f'measure.{m}_accel_{i}']
+                             for m in ('peak', 'rms')]
+                    (ratios if suffix else unlagged).append((record, i, *ratio))
+                    below = lab[f'measure.rms_accel_{i}'] < lqg[f'measure.rms_accel_{i}']
+                    assert below == (record == 'El Centro x5' or i == 1), (record, seed, i)
+    assert max(max(peak, rms) for _, _, peak, rms in ratios) < 1.10
+    assert min(peak for record, i, peak, _ in unlagged
+               if record == 'El Centro x5' and i == 1) > 2.0
 
 
 def test_the_bench_row_measures_the_study_engine():

@@ -1,9 +1,9 @@
 # The lab sensor set (mrac study config/studies/lab.yaml): every strategy with the ideal
-# sensors and with a lab's (sensors: lab: accelerometers, stroke, load cell, table
-# accelerometer at the lab.* levels; the controllers read the state observer's estimates),
-# the lab set with noise of 1 % and 3 % of each lab signal's passive-off peak (its resolution
-# and bias as the lab.* defaults), three noise realisations each, and the inverse's voltage
-# lag (inverse.voltage_filter). The keys: mr_adaptive_control/study/spec.py.
+# sensors and with a lab's (sensors: lab: accelerometers, stroke, load cell and table
+# accelerometer at the lab.* levels; the identifier, reference and inverse read the state
+# observer's estimates, the LQG law filters the lab's sensors itself), three noise
+# realisations, and the inverse's voltage lag (inverse.voltage_filter). The keys:
+# mr_adaptive_control/study/spec.py. The lab set with more noise: doc/2026-12-21-lab-sensors.md.
 title: lab sensors
 records:
   - {source: el-centro, name: El Centro x5, time_scale: 5.0}
@@ -18,11 +18,5 @@ variants:
   lab: {sensors: lab}
   ideal, 20 ms lag: {inverse.voltage_filter: 0.02, strategies: [adaptive, lqg]}
   lab, 20 ms lag: {sensors: lab, inverse.voltage_filter: 0.02, strategies: [adaptive, lqg]}
-  lab, noise 1 %: {sensors: lab, noise: 0.01, strategies: [adaptive, lqg, clipped-optimal]}
-  lab, noise 3 %: {sensors: lab, noise: 0.03, strategies: [adaptive, lqg, clipped-optimal]}
-  lab, noise 1 %, 20 ms lag: {sensors: lab, noise: 0.01, inverse.voltage_filter: 0.02,
-                              strategies: [adaptive, lqg]}
-  lab, noise 3 %, 20 ms lag: {sensors: lab, noise: 0.03, inverse.voltage_filter: 0.02,
-                              strategies: [adaptive, lqg]}
 seeds: [0, 1, 2]
 out: out/lab

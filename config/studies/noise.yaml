@@ -9,7 +9,7 @@ records:
      duration: 30.0, omega_g: 15.6, zeta_g: 0.6, pga: 3.0, seed: 0}
 delay: 1.0
 control_start: 1.0
-strategies: [adaptive, lqg, clipped-optimal, passive-on]
+strategies: [adaptive, lqg, clipped-optimal, passive-on, passive-off]
 dampers: [seed]
 variants:
   noise-free: {}
