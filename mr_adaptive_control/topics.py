@@ -353,8 +353,7 @@ def lab_measurement_problem(values):
     finite = {_STATE: _isfinite(position[-1]), _ACC: all(map(_isfinite, values[_ACC][0])),
               _APPLIED: applied is None or _isfinite(applied[0][0]),
               _GROUND: _isfinite(values[_GROUND]), _FORCE: _isfinite(values[_FORCE])}
-    bad = [name for name, ok in finite.items() if not ok]
-    return f'non-finite value in {", ".join(bad) or "the sample time"}'
+    return _non_finite(finite)
 
 
 def estimate_from_values(values, sigma_2):
@@ -402,6 +401,11 @@ def measurement_problem(values, bundle=False):
               _APPLIED: applied is None or _isfinite(applied[0][0]),
               _GROUND: _isfinite(values.get(_GROUND, 0.0)),
               _FORCE: _isfinite(values.get(_FORCE, 0.0))}
+    return _non_finite(finite)
+
+
+def _non_finite(finite):
+    """Return the phrase naming the topics whose {name: finite} flag is false."""
     bad = [name for name, ok in finite.items() if not ok]
     return f'non-finite value in {", ".join(bad) or "the sample time"}'
 

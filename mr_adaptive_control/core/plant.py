@@ -282,29 +282,41 @@ class LabSensors:
         self.bias = {c: check.finite(f'bias of {c}', given['bias'].get(c, 0.0))
                      for c in self.CHANNELS}
         self.seed = int(seed)
+        self._layouts = {}
         self.reset()
 
     def reset(self):
         """Restart the random sequence."""
         self._rng = np.random.default_rng(self.seed)
 
+    def _entries(self, size):
+        """
+        Return (indices, noise, resolution, bias) of the read entries of a sample of ``size``.
+
+        The indices in draw order (abs_acc of floors 1..n, stroke, force, ground_acc), each
+        with its channel's levels; made once per sample size (the plant node reads every
+        sample).
+        """
+        if size not in self._layouts:
+            n = (size - SAMPLE_X) // 3
+            channels = ['abs_acc'] * n + ['stroke', 'force', 'ground_acc']
+            indices = np.array(list(range(SAMPLE_X + 2 * n, SAMPLE_X + 3 * n))
+                               + [SAMPLE_STROKE, SAMPLE_FORCE, SAMPLE_GROUND])
+            self._layouts[size] = (indices, *(
+                np.array([levels[c] for c in channels])
+                for levels in (self.noise, self.resolution, self.bias)))
+        return self._layouts[size]
+
     def read(self, sample):
         """Return the lab's sample vector of a true one (NaN where nothing is measured)."""
-        n = (sample.size - SAMPLE_X) // 3
-        entries = {'abs_acc': slice(SAMPLE_X + 2 * n, SAMPLE_X + 3 * n),
-                   'stroke': slice(SAMPLE_STROKE, SAMPLE_STROKE + 1),
-                   'force': slice(SAMPLE_FORCE, SAMPLE_FORCE + 1),
-                   'ground_acc': slice(SAMPLE_GROUND, SAMPLE_GROUND + 1)}
-        standard = self._rng.standard_normal(n + 3)
-        drawn = {'abs_acc': standard[:n], 'stroke': standard[n:n + 1],
-                 'force': standard[n + 1:n + 2], 'ground_acc': standard[n + 2:]}
+        indices, noise, resolution, bias = self._entries(sample.size)
+        value = sample[indices] + bias + noise * self._rng.standard_normal(indices.size)
+        rounded = resolution > 0.0
+        value[rounded] = np.round(value[rounded] / resolution[rounded]) * resolution[rounded]
         out = np.full(sample.size, np.nan)
         out[SAMPLE_T] = sample[SAMPLE_T]
         out[SAMPLE_VOLTAGE] = sample[SAMPLE_VOLTAGE]
-        for channel, entry in entries.items():
-            value = sample[entry] + self.bias[channel] + self.noise[channel] * drawn[channel]
-            step = self.resolution[channel]
-            out[entry] = np.round(value / step) * step if step else value
+        out[indices] = value
         return out
 
 
