@@ -251,6 +251,11 @@ PARAMETERS = _rows(
           'noise (standard deviation)', 1e-12, 1e6),
     Param('observer.stroke_noise_std', 5e-6, 'm', 'state observer: stroke noise (standard '
           'deviation)', 1e-15, 1e3),
+    Param('observer.acceleration_bias_drift', 0.01, 'm/s^2/sqrt(s)', 'state observer: '
+          'random-walk drift of each accelerometer offset it estimates (0, with '
+          'stroke_bias_drift 0: no offset states)', 0.0, 1e6),
+    Param('observer.stroke_bias_drift', 1e-5, 'm/sqrt(s)', 'state observer: random-walk '
+          'drift of the stroke offset it estimates', 0.0, 1e3),
     # -- the nominal structure (plant, LQG)
     Param('structure.masses', list(PAPER_MASSES), 'kg', 'floor masses m_i, nominal',
           check=length(len(PAPER_MASSES), positive=True)),

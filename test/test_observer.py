@@ -16,6 +16,7 @@ import pytest
 import scipy.linalg
 
 from mr_adaptive_control import builders, params, scenario, strategies
+from mr_adaptive_control.core import runner
 from mr_adaptive_control.core.lqg import LQGForceCommand
 from mr_adaptive_control.core.observer import ObservedController, StateObserver
 from mr_adaptive_control.core.plant import LabSensors
@@ -331,3 +332,32 @@ def test_bad_observer_parameters_name_the_parameter(make, words):
     with pytest.raises(ConfigError) as error:
         make()
     assert all(word in str(error.value) for word in words)
+
+
+def test_the_offset_states_take_the_sensors_bias_out_of_the_loop():
+    """
+    Bias only (no noise, no rounding): with the offset states the response stays within 7 %.
+
+    Measured on 6 s of El Centro x5: peaks 0.90-1.04x and RMS 1.00-1.07x the ideal sensors';
+    without them (drifts 0) the floor-1 peak is 2.17x. The estimated stroke offset is the
+    transducer's 10 um plus the static stroke the biased table acceleration and force imply
+    (1.8e-5 m); the accelerometer offsets come out well below their 0.01 m/s^2 bias (at most
+    2.4e-3 after 6 s, 1e-13 after 30 s), as the table's equal bias explains the floors'.
+    """
+    bias_only = {f'lab.{kind}.{channel}': 0.0 for kind in ('noise', 'resolution')
+                 for channel in LabSensors.CHANNELS}
+    _, ideal, _ = scenario.run_scenario('adaptive', dict(scenario.EL_CENTRO), DURATION)
+    ideal_metrics = ideal.metrics()
+    peak, rms_ratio = {}, {}
+    no_offsets = {'observer.acceleration_bias_drift': 0.0, 'observer.stroke_bias_drift': 0.0}
+    for states, drifts in (('with', {}), ('without', no_offsets)):
+        values = lab_values('adaptive', **bias_only, **drifts)
+        plant, controller = strategies.build('adaptive', values, DT)
+        metrics = runner.run(plant, controller, DURATION).metrics()
+        peak[states] = np.array(metrics['peak_abs_accel']) / ideal_metrics['peak_abs_accel']
+        rms_ratio[states] = np.array(metrics['rms_abs_accel']) / ideal_metrics['rms_abs_accel']
+        if states == 'with':
+            offsets = controller.observer.offsets
+    assert np.all(peak['with'] < 1.07) and np.all(rms_ratio['with'] < 1.07)
+    assert peak['without'][0] > 2.0
+    assert 1.5e-5 < offsets[0] < 2.0e-5 and np.all(np.abs(offsets[1:]) < 5e-3)

@@ -26,7 +26,8 @@ CORE = {'identifier': (AdaptiveIdentifier, ('dt',)),
         'inverse': (InverseVoltageController, ('v_max', 'fail_safe_voltage', 'dt')),
         # the lab sensor set's keywords come from sensors and observer.* (builders.build_lqg)
         'lqg': (LQGForceCommand, ('structure', 'dt', 'sensors', 'acceleration_noise_std',
-                                  'stroke_noise_std')),
+                                  'stroke_noise_std', 'acceleration_bias_drift',
+                                  'stroke_bias_drift')),
         'observer': (StateObserver, ('structure', 'dt'))}
 
 
@@ -46,7 +47,8 @@ def test_the_lqg_laws_lab_filter_defaults_are_the_observers():
     keywords = inspect.signature(LQGForceCommand.__init__).parameters
     rows = params.prefixed(params.defaults(), 'observer')
     assert keywords['sensors'].default == params.PARAMETERS['sensors'].default
-    for name in ('acceleration_noise_std', 'stroke_noise_std'):
+    for name in ('acceleration_noise_std', 'stroke_noise_std', 'acceleration_bias_drift',
+                 'stroke_bias_drift'):
         assert keywords[name].default == rows[name], name
 
 

@@ -369,15 +369,16 @@ def test_the_noise_study_reproduces_the_readme_table(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_lab_study_reproduces_the_readme_table_and_the_lag_keeps_the_lab_set_close(
+def test_the_lab_study_reproduces_the_readme_table_and_the_offsets_keep_the_lab_set_close(
         tmp_path):
     """
     The sensor table's ideal and lab columns, and what the README says of them.
 
-    With the 20 ms lag the adaptive loop's peak and RMS at every floor stay within 10 % (the
-    issue's bound; measured 6.4 %) of its ideal-sensor values on both records and every
-    realisation; without it the floor-1 peak grows (measured 2.2-2.7x on El Centro). Its RMS
-    is below LQG's (same sensors) at every floor on El Centro, not on Kanai-Tajimi floors 2-3.
+    With the observer's sensor-offset states the adaptive loop's peak and RMS at every floor
+    stay within 10 % (the issue's bound; measured 8.2 %, 9.0 % with the 20 ms lag) of its
+    ideal-sensor values (same lag) on both records and every realisation; without them the
+    El Centro floor-1 peak is 2.2-2.7x. Its RMS is below LQG's (same sensors) at every floor
+    on El Centro, not on Kanai-Tajimi floors 2-3.
     """
     outcome = command.run(load_study('lab'), str(tmp_path / 'lab'), workers=2)
     assert not outcome['failed']
@@ -392,22 +393,25 @@ def test_the_lab_study_reproduces_the_readme_table_and_the_lag_keeps_the_lab_set
     def run(strategy, variant, record, seed):
         return next(r for r in rows if (r['strategy'], r['variant'], r['record'], r['seed'])
                     == (strategy, variant, record, seed))
-    records = sorted({row['record'] for row in rows})
-    ratios, unlagged = [], []
-    for record in records:
-        for seed in (0, 1, 2):
-            for suffix in ('', ', 20 ms lag'):
-                ideal = run('adaptive', 'ideal' + suffix, record, seed)
-                lab = run('adaptive', 'lab' + suffix, record, seed)
-                lqg = run('lqg', 'lab' + suffix, record, seed)
+
+    def ratios(variant, ideal):
+        """Return (record, floor, peak ratio, RMS ratio) of the adaptive loop, every seed."""
+        out = []
+        for record in sorted({row['record'] for row in rows}):
+            for seed in (0, 1, 2):
+                lab, reference = run('adaptive', variant, record, seed), run(
+                    'adaptive', ideal, record, seed)
+                lqg = run('lqg', variant, record, seed)
                 for i in (1, 2, 3):
-                    ratio = [lab[f'measure.{m}_accel_{i}'] / ideal[f'measure.{m}_accel_{i}']
-                             for m in ('peak', 'rms')]
-                    (ratios if suffix else unlagged).append((record, i, *ratio))
+                    out.append((record, i, *(lab[f'measure.{m}_accel_{i}']
+                                             / reference[f'measure.{m}_accel_{i}']
+                                             for m in ('peak', 'rms'))))
                     below = lab[f'measure.rms_accel_{i}'] < lqg[f'measure.rms_accel_{i}']
-                    assert below == (record == 'El Centro x5' or i == 1), (record, seed, i)
-    assert max(max(peak, rms) for _, _, peak, rms in ratios) < 1.10
-    assert min(peak for record, i, peak, _ in unlagged
+                    assert below == (record == 'El Centro x5' or i == 1), (variant, seed, i)
+        return out
+    for variant, ideal in (('lab', 'ideal'), ('lab, 20 ms lag', 'ideal, 20 ms lag')):
+        assert max(max(peak, rms) for _, _, peak, rms in ratios(variant, ideal)) < 1.10
+    assert min(peak for record, i, peak, _ in ratios('lab, no offset states', 'ideal')
                if record == 'El Centro x5' and i == 1) > 2.0
 
 

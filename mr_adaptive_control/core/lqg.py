@@ -68,10 +68,12 @@ import scipy.linalg
 
 from mr_adaptive_control.core import validation as check
 from mr_adaptive_control.core.jit import kernel, state_value
-from mr_adaptive_control.core.observer import (ESTIMATE, kalman_commit, kalman_correct,
-                                               kalman_parameters, LAST_FORCE, measured_finite,
-                                               OUTPUT, parameters_end, REJECTED, SENSOR_SETS,
-                                               state_size)
+from mr_adaptive_control.core.observer import (DEFAULT_ACCELERATION_BIAS_DRIFT,
+                                               DEFAULT_STROKE_BIAS_DRIFT, ESTIMATE,
+                                               kalman_commit, kalman_correct,
+                                               kalman_parameters, lab_filter, LAST_FORCE,
+                                               measured_finite, OUTPUT, parameters_end,
+                                               REJECTED, SENSOR_SETS, state_size)
 from mr_adaptive_control.core.signals import (all_finite, Controller,
                                               SAMPLE_FORCE, SAMPLE_X)
 from mr_adaptive_control.core.structure import ShearBuilding
@@ -159,7 +161,7 @@ def lqg_telemetry(state, p, out):
     """Write f_c and the estimated floor-1 x and x' (:data:`LQG_TELEMETRY_NAMES`) into out."""
     out[0] = state[_FORCE_COMMAND]
     out[1] = state[ESTIMATE]
-    out[2] = state[ESTIMATE + int(p[0]) // 2]
+    out[2] = state[ESTIMATE + int(p[3]) // 2]
 
 
 @kernel
@@ -203,7 +205,9 @@ class LQGForceCommand:
                  displacement_noise_std=DEFAULT_DISPLACEMENT_NOISE_STD,
                  velocity_noise_std=DEFAULT_VELOCITY_NOISE_STD, sensors='ideal',
                  acceleration_noise_std=DEFAULT_ACCELERATION_NOISE_STD,
-                 stroke_noise_std=DEFAULT_STROKE_NOISE_STD):
+                 stroke_noise_std=DEFAULT_STROKE_NOISE_STD,
+                 acceleration_bias_drift=DEFAULT_ACCELERATION_BIAS_DRIFT,
+                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT):
         if not isinstance(structure, ShearBuilding):
             raise check.ConfigError(
                 f'structure must be a ShearBuilding, got {type(structure).__name__}')
@@ -221,8 +225,6 @@ class LQGForceCommand:
             raise check.ConfigError(f'sensors must be one of {", ".join(SENSOR_SETS)}, '
                                     f'got {sensors!r}')
         self.sensors = sensors
-        acc_std = check.positive('acceleration_noise_std', acceleration_noise_std)
-        stroke_std = check.positive('stroke_noise_std', stroke_noise_std)
 
         ad, bd = structure.discretise(self.dt)
         a, b = structure.state_matrices()
@@ -242,13 +244,17 @@ class LQGForceCommand:
         # Steady-state Kalman filter (core.observer), process noise on every floor.
         m = len(self.measured_floors)
         if self.sensors == 'ideal':
-            output_std = [disp_std] * m + [vel_std] * m
+            filter_params, self.kalman_gain = kalman_parameters(
+                structure, self.dt, 'ideal', [disp_std] * m + [vel_std] * m, process_std,
+                self.measured_floors)
         else:
-            output_std = [stroke_std] + [acc_std] * n
-        filter_params, self.kalman_gain = kalman_parameters(
-            structure, self.dt, self.sensors, output_std, process_std, self.measured_floors)
-        self._params = np.concatenate((filter_params, self.gain))
-        self._state = np.zeros(state_size(2 * n))
+            filter_params, self.kalman_gain = lab_filter(
+                structure, self.dt, process_std, acceleration_noise_std, stroke_noise_std,
+                acceleration_bias_drift, stroke_bias_drift)
+        size = int(filter_params[0])
+        # f_c = -K s over the structure's states; the lab filter's offsets have no gain
+        self._params = np.concatenate((filter_params, self.gain, np.zeros(size - 2 * n)))
+        self._state = np.zeros(state_size(size))
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
         lqg_update(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3 * n))

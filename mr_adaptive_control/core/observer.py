@@ -23,6 +23,13 @@ g0, g1 are the exact first-order-hold matrices). Measured outputs y = Cy s + dy 
 - ``lab``: the stroke -gamma^T x, then the n absolute accelerations a = M^-1 (gamma f - C x'
   - K x): the acceleration rows of eq. (15)'s state matrix, dy = M^-1 gamma.
 
+Sensor offsets (the lab set's filter, unless its drifts are 0): each output has a constant
+offset as a state of its own, y = Cy s + dy f + offset, drifting as a random walk of the given
+intensity. A structure at rest under a known ground motion reads no constant stroke or
+acceleration, so the offsets are observable; without them a 10 um stroke offset alone raises
+the adaptive loop's floor-1 peak acceleration 1.8x on El Centro x5 (the observer's x1 is
+off by it, and the reference controller acts on x1).
+
 Noise model: independent white accelerations held on every floor over each sample (standing
 for the errors of the measured x''_g and f and of the nominal model), standard deviation
 ``process_noise_std`` (m/s^2), and independent white measurement noise of the given standard
@@ -47,6 +54,9 @@ from mr_adaptive_control.core.structure import ShearBuilding
 
 #: The sensor sets: the plant's paper-literal ideal one and a lab's.
 SENSOR_SETS = ('ideal', 'lab')
+#: Default drift intensities of the lab filter's sensor offsets (m/s^2 and m per sqrt(s)).
+DEFAULT_ACCELERATION_BIAS_DRIFT = 0.01
+DEFAULT_STROKE_BIAS_DRIFT = 1e-5
 
 # Layout of a filter's state vector: its owner's output (the LQG law's f_c; unused by the
 # observer), the rejected count, the last accepted x''_g and f, whether a sample was accepted
@@ -108,27 +118,60 @@ def output_map(structure, sensors, measured_floors=(1, 2)):
 
 
 def kalman_parameters(structure, dt, sensors, output_std, process_noise_std,
-                      measured_floors=(1, 2)):
+                      measured_floors=(1, 2), bias_drift=None):
     """
     Return (parameter vector, L) of the filter; ``output_std``: one std per output.
 
+    ``bias_drift``, one per output (or None: no bias states), adds a constant-offset state to
+    each output whose drift is a random walk of that intensity (output unit per sqrt(s));
+    the state is then s = [x; x'; offsets] (N = 2 n + M), its offsets in no other equation.
     The parameter vector's layout is :func:`_layout`'s; its owner appends its own (the LQG
-    law its gain K, the observer gamma) after :func:`parameters_end`.
+    law its gain K over the N states, the observer gamma) after :func:`parameters_end`.
     """
     ad, bd = structure.discretise(dt)
     g0, g1 = _ground_foh(structure, dt)
     cy, dy, indices = output_map(structure, sensors, measured_floors)
-    noise_v = np.diag(np.asarray(output_std, dtype=float) ** 2)
     g = _floor_noise_input(structure, dt)
     noise_w = process_noise_std ** 2 * (g @ g.T)
+    bf = bd[:, 0]
+    if bias_drift is not None:
+        offsets = len(indices)
+        ad = scipy.linalg.block_diag(ad, np.eye(offsets))
+        bf, g0, g1 = (np.concatenate((v, np.zeros(offsets))) for v in (bf, g0, g1))
+        cy = np.hstack((cy, np.eye(offsets)))
+        noise_w = scipy.linalg.block_diag(
+            noise_w, np.diag(np.asarray(bias_drift, dtype=float) ** 2 * dt))
+    noise_v = np.diag(np.asarray(output_std, dtype=float) ** 2)
     prior = scipy.linalg.solve_discrete_are(ad.T, cy.T, noise_w, noise_v)
     innovation = cy @ prior @ cy.T + noise_v
     gain = np.linalg.solve(innovation, cy @ prior).T
     # the ideal set's sample is checked whole (every entry a controller may read is measured)
     check_all = 1.0 if sensors == 'ideal' else 0.0
-    vector = np.concatenate(((2 * structure.n, len(indices), check_all), ad.ravel(), bd[:, 0],
-                             g0, g1, indices, cy.ravel(), dy, gain.T.ravel()))
+    vector = np.concatenate(((ad.shape[0], len(indices), check_all, 2 * structure.n),
+                             ad.ravel(), bf, g0, g1, indices, cy.ravel(), dy, gain.T.ravel()))
     return vector, gain
+
+
+def lab_filter(structure, dt, process_noise_std, acceleration_noise_std, stroke_noise_std,
+               acceleration_bias_drift, stroke_bias_drift):
+    """
+    Return (parameter vector, L) of the lab set's filter, the observer's and the LQG law's.
+
+    The stds and drifts validated here, named as the keywords; drifts both 0: no offset
+    states (see :func:`kalman_parameters`).
+    """
+    process = check.positive('process_noise_std', process_noise_std)
+    acceleration = check.positive('acceleration_noise_std', acceleration_noise_std)
+    stroke = check.positive('stroke_noise_std', stroke_noise_std)
+    drifts = (check.non_negative('stroke_bias_drift', stroke_bias_drift),
+              check.non_negative('acceleration_bias_drift', acceleration_bias_drift))
+    if (drifts[0] > 0.0) != (drifts[1] > 0.0):
+        raise check.ConfigError('acceleration_bias_drift and stroke_bias_drift must be both '
+                                f'> 0 (offset states) or both 0, got {drifts[1]!r} and '
+                                f'{drifts[0]!r}')
+    n = structure.n
+    return kalman_parameters(structure, dt, 'lab', [stroke] + [acceleration] * n, process,
+                             bias_drift=[drifts[0]] + [drifts[1]] * n if drifts[0] else None)
 
 
 @kernel(inline='always')
@@ -136,12 +179,13 @@ def _layout(p):
     """
     Return the offsets (N, M, Ad, bf, g0, g1, indices, Cy, dy, L^T) into the parameters.
 
-    Their layout: N = 2 n, M outputs, whether the whole sample must be finite, Ad (N x N),
-    bf, g0, g1, the M outputs' indices in a sample vector, Cy (M x N), dy (M) and L^T (M x N),
+    Their layout: N states, M outputs, whether the whole sample must be finite, the 2 n
+    states of the structure (the first ones; N - 2 n output offsets follow), Ad (N x N), bf,
+    g0, g1, the M outputs' indices in a sample vector, Cy (M x N), dy (M) and L^T (M x N),
     row-major (L^T is how the design computes L).
     """
     size, outputs = int(p[0]), int(p[1])
-    ad = 3
+    ad = 4
     bf = ad + size * size
     g0 = bf + size
     g1 = g0 + size
@@ -229,7 +273,7 @@ def kalman_correct(state, p, sample):
         target = _other_block(prior, size)
         _predict(state, p, prior, target, force, last_ground, ground, False)
         prior = target
-    if 2 * sample_floors(sample) != size:
+    if 2 * sample_floors(sample) != int(p[3]):
         raise ValueError('the sample and the nominal structure differ in floors')
     innovation = ESTIMATE + 3 * size
     for i in range(outputs):
@@ -278,10 +322,10 @@ def observe(state, p, sample, out):
         state[REJECTED] += 1.0
         return False
     kalman_commit(state, p, estimate, sample)
-    n = size // 2
+    n = int(p[3]) // 2
     gamma = parameters_end(p)
     rate = 0.0
-    for j in range(size):
+    for j in range(2 * n):
         out[SAMPLE_X + j] = state[ESTIMATE + j]
     for i in range(n):
         rate -= p[gamma + i] * state[ESTIMATE + n + i]
@@ -295,26 +339,28 @@ class StateObserver:
 
     ``structure``: the controllers' nominal ShearBuilding; ``dt``: sample time (s);
     ``process_noise_std`` (m/s^2), ``acceleration_noise_std`` (m/s^2) and
-    ``stroke_noise_std`` (m): the filter's noise model, positive. ``update`` returns the
-    sample as a :class:`Measurement` whose x, xd and stroke_rate are the estimates;
+    ``stroke_noise_std`` (m): the filter's noise model, positive; ``acceleration_bias_drift``
+    (m/s^2/sqrt(s)) and ``stroke_bias_drift`` (m/sqrt(s)): the random-walk drift of the
+    sensor offsets it estimates (both 0: none, the readings taken as unbiased). ``update``
+    returns the sample as a :class:`Measurement` whose x, xd and stroke_rate are the estimates;
     ``rejected`` counts the samples it could not use (returned with their NaNs).
     """
 
     def __init__(self, structure, dt=1e-3, process_noise_std=0.3,
-                 acceleration_noise_std=0.02, stroke_noise_std=5e-6):
+                 acceleration_noise_std=0.02, stroke_noise_std=5e-6,
+                 acceleration_bias_drift=DEFAULT_ACCELERATION_BIAS_DRIFT,
+                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT):
         if not isinstance(structure, ShearBuilding):
             raise check.ConfigError(
                 f'structure must be a ShearBuilding, got {type(structure).__name__}')
         self.structure = structure
         self.dt = check.positive('dt', dt)
-        process = check.positive('process_noise_std', process_noise_std)
-        acceleration = check.positive('acceleration_noise_std', acceleration_noise_std)
-        stroke = check.positive('stroke_noise_std', stroke_noise_std)
         n = structure.n
-        filter_params, self.kalman_gain = kalman_parameters(
-            structure, self.dt, 'lab', [stroke] + [acceleration] * n, process)
+        filter_params, self.kalman_gain = lab_filter(
+            structure, self.dt, process_noise_std, acceleration_noise_std, stroke_noise_std,
+            acceleration_bias_drift, stroke_bias_drift)
         self._params = np.concatenate((filter_params, structure.gamma))
-        self._state = np.zeros(state_size(2 * n))
+        self._state = np.zeros(state_size(int(filter_params[0])))
         # load the kernel (from numba's cache) now, not at the first sample of a real-time run
         observe(self._state.copy(), self._params, np.zeros(SAMPLE_X + 3 * n),
                 np.empty(SAMPLE_X + 3 * n))
@@ -325,6 +371,12 @@ class StateObserver:
     def estimate(self):
         """Return the current state estimate s_hat = [x; x'] (a copy)."""
         return self._state[ESTIMATE:ESTIMATE + 2 * self.structure.n].copy()
+
+    @property
+    def offsets(self):
+        """Return the estimated sensor offsets: stroke (m), then each accelerometer (m/s^2)."""
+        start = ESTIMATE + 2 * self.structure.n
+        return self._state[start:ESTIMATE + int(self._params[0])].copy()
 
     @property
     def stroke_rate(self):
