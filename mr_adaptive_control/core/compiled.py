@@ -37,16 +37,21 @@ from mr_adaptive_control.core.jit import kernel
 from mr_adaptive_control.core.lqg import (clipped_voltage, ClippedOptimalController,
                                           lqg_telemetry, LQG_TELEMETRY_NAMES, lqg_update,
                                           LQGForceCommand)
-from mr_adaptive_control.core.plant import _layout, _measure, _step, ground_sample, SensorNoise
+from mr_adaptive_control.core.observer import ObservedController, observe, StateObserver
+from mr_adaptive_control.core.plant import (_layout, _measure, _step, ground_sample,
+                                            LabSensors, SensorNoise)
 from mr_adaptive_control.core.reference import (AdaptiveReferenceController, reference_telemetry,
                                                 reference_update, TELEMETRY_NAMES)
 from mr_adaptive_control.core.signals import (ConstantVoltage, SAMPLE_FORCE, SAMPLE_GROUND,
-                                              SAMPLE_RATE, SAMPLE_STROKE, SAMPLE_X)
+                                              SAMPLE_RATE, SAMPLE_STROKE, SAMPLE_T,
+                                              SAMPLE_VOLTAGE, SAMPLE_X)
 
 #: Voltage laws of the loop: a constant, clipped-optimal on LQG, inverse (14) of a force law.
 CONSTANT, CLIPPED, INVERSE = 0, 1, 2
 #: Force laws of the inverse loop.
 REFERENCE, LQG = 0, 1
+#: What the controller sees: the true sample, the ideal set's noisy one, the lab's reading.
+EXACT, NOISY, LAB = 0, 1, 2
 
 _FORCE_LAWS = {AdaptiveReferenceController: (REFERENCE, len(TELEMETRY_NAMES)),
                LQGForceCommand: (LQG, len(LQG_TELEMETRY_NAMES))}
@@ -94,6 +99,26 @@ def _noisy_sample(model, sample, bias, noisy, noise, j, seen):
 
 
 @kernel(inline='always')
+def _lab_sample(sample, indices, bias, resolution, noise, j, seen):
+    """
+    Write the lab's reading of ``sample`` to seen, as :meth:`LabSensors.read` makes it.
+
+    Entry c of ``indices`` reads its true value + its bias + row j of ``noise``, rounded to a
+    multiple of its resolution when that is positive (``np.round``, half to even as numpy's);
+    t and the voltage are copied, every other entry is NaN.
+    """
+    for i in range(seen.size):
+        seen[i] = np.nan
+    seen[SAMPLE_T] = sample[SAMPLE_T]
+    seen[SAMPLE_VOLTAGE] = sample[SAMPLE_VOLTAGE]
+    for c in range(indices.size):
+        value = sample[indices[c]] + bias[c] + noise[j, c]
+        if resolution[c] > 0.0:
+            value = np.round(value / resolution[c]) * resolution[c]
+        seen[indices[c]] = value
+
+
+@kernel(inline='always')
 def _transmit(voltage, lost, line, in_line, link_state):
     """
     :meth:`VoltageLink.transmit` on arrays; return the command the damper acts on now.
@@ -119,7 +144,7 @@ def _transmit(voltage, lost, line, in_line, link_state):
 
 @kernel
 def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage, start,
-                 sensors, link, law, force_law, constant, identifier, force_state,
+                 sensors, link, observer, law, force_law, constant, identifier, force_state,
                  force_params, out_state, out_params, x, xd, abs_acc, scalars, applied,
                  telemetry):
     """
@@ -128,9 +153,12 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
     The plant: its damper's model id, its model vector (see :mod:`plant`), ``settings`` (dt,
     substeps, control_start, fail-safe voltage, v_max), its state s, d, energy and step
     scratch ``work``, and ``voltage``, the one applied before the first sample. ``sensors``:
-    (whether noisy, bias, noisy entries, noise) as :meth:`SensorNoise.draw` returns them;
-    ``link``: (whether faulty, lost per sample, line, in_line, link_state) of
-    :func:`_transmit`. The controller: ``law`` (with ``constant`` its voltage or v_max),
+    (EXACT, NOISY or LAB, then as :func:`_noisy_sample` or :func:`_lab_sample` read them: bias,
+    entries, resolution (LAB only), noise), of :meth:`SensorNoise.draw` or
+    :meth:`LabSensors.draw`; ``link``: (whether faulty, lost per sample, line, in_line,
+    link_state) of :func:`_transmit`. ``observer``: (whether the controller reads through a
+    :class:`StateObserver`, its state and parameter vectors, its estimated stroke rate before
+    the first sample). The controller: ``law`` (with ``constant`` its voltage or v_max),
     ``force_law``, and the (state, parameters) vectors of the identifier, the force law and
     the voltage law. Row j of x, xd, abs_acc, scalars (x''_g, f, stroke, stroke rate) and
     applied, and column j of telemetry, receive sample start + j (the true response). Return
@@ -138,13 +166,17 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
     """
     dt, substeps, control_start, fail_safe, v_max = settings
     ident_state, ident_params = identifier
-    noisy_sensors, bias, noisy, noise = sensors
+    sensor_kind, bias, entries, resolution, noise = sensors
     faulty, lost, line, in_line, link_state = link
+    observing, observer_state, observer_params, estimated_rate = observer
     n = s.size // 2
     sample = np.empty(SAMPLE_X + 3 * n)
-    # what the controller sees: the sample itself, or its noisy copy
-    seen = np.empty(sample.size) if noisy_sensors else sample
-    row = np.empty(telemetry.shape[0])
+    # what the sensors give: the sample itself, or its noisy copy or lab reading
+    seen = np.empty(sample.size) if sensor_kind != EXACT else sample
+    # what the controller reads: that, or the observer's estimate written into it
+    read = np.empty(sample.size) if observing else seen
+    # the controller's telemetry; the observer's estimated stroke rate follows it
+    row = np.empty(telemetry.shape[0] - 1 if observing else telemetry.shape[0])
     # the inverse loop's telemetry: the force law's, the identifier's, then v_c
     width = row.size - len(ESTIMATE_FIELDS) - 1
     rejected = 0
@@ -152,28 +184,35 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
         k = start + j
         ag = ground_sample(ground, k)
         _measure(model_id, model, s, d, voltage, k * dt, ag, sample, work)
-        if noisy_sensors:
-            _noisy_sample(model, sample, bias, noisy, noise, j, seen)
+        if sensor_kind == NOISY:
+            _noisy_sample(model, sample, bias, entries, noise, j, seen)
+        elif sensor_kind == LAB:
+            _lab_sample(sample, entries, bias, resolution, noise, j, seen)
+        if observing and observe(observer_state, observer_params, seen, read):
+            # the observer's stroke_rate: that of its estimate, held over rejected samples
+            estimated_rate = read[SAMPLE_RATE]
         if law == CONSTANT:
             command = constant
         elif law == CLIPPED:
-            fc = _force_law(LQG, force_state, force_params, seen, -np.inf, np.inf, row)
-            command = clipped_voltage(fc, seen, constant, force_params)
+            fc = _force_law(LQG, force_state, force_params, read, -np.inf, np.inf, row)
+            command = clipped_voltage(fc, read, constant, force_params)
             out_state[0] = command
             row[-1] = command
         else:
-            identifier_update(ident_state, ident_params, seen)
+            identifier_update(ident_state, ident_params, read)
             theta_at, z_hat, eps, sigma_1 = identifier_estimate(ident_state)
-            low, high = force_range(out_params, seen[SAMPLE_RATE], ident_state, theta_at,
+            low, high = force_range(out_params, read[SAMPLE_RATE], ident_state, theta_at,
                                     z_hat, eps, sigma_1)
             # the force law writes row[:width], the identifier row[width:-1]
-            fc = _force_law(force_law, force_state, force_params, seen, low, high, row)
+            fc = _force_law(force_law, force_state, force_params, read, low, high, row)
             identifier_telemetry(ident_state, row, width)
-            command = inverse_update(out_state, out_params, fc, seen[SAMPLE_RATE],
+            command = inverse_update(out_state, out_params, fc, read[SAMPLE_RATE],
                                      ident_state, theta_at, z_hat, eps, sigma_1)
             row[-1] = voltage_command(out_state)
         for i in range(row.size):
             telemetry[i, j] = row[i]
+        if observing:
+            telemetry[row.size, j] = estimated_rate
         for i in range(n):
             x[j, i] = sample[SAMPLE_X + i]
             xd[j, i] = sample[SAMPLE_X + n + i]
@@ -195,17 +234,25 @@ def _controller_arrays(controller):
     """
     Return the loop's description of ``controller``, or None if the loop does not cover it.
 
-    The description: (voltage law, force law, constant, telemetry width, and the (state,
-    parameters) vectors of the identifier, the force law and the voltage law).
+    The description: (voltage law, force law, constant, telemetry width, the (state,
+    parameters) vectors of the identifier, the force law and the voltage law, and the
+    StateObserver the controller reads through or None).
     """
+    if type(controller) is ObservedController:
+        inner = _controller_arrays(controller.controller)
+        if (inner is None or inner[-1] is not None
+                or type(controller.observer) is not StateObserver):
+            return None
+        law, force_law, constant, width, *vectors, _ = inner
+        return (law, force_law, constant, width + 1, *vectors, controller.observer)
     unused = (_UNUSED, _UNUSED)
     kind = type(controller)
     if kind is ConstantVoltage:
-        return CONSTANT, REFERENCE, controller.voltage, 0, unused, unused, unused
+        return CONSTANT, REFERENCE, controller.voltage, 0, unused, unused, unused, None
     if kind is ClippedOptimalController and type(controller.command) is LQGForceCommand:
         command = controller.command
         return (CLIPPED, LQG, controller.v_max, len(LQG_TELEMETRY_NAMES) + 1, unused,
-                (command._state, command._params), (controller._state, _UNUSED))
+                (command._state, command._params), (controller._state, _UNUSED), None)
     if (kind is not InverseControlLoop or type(controller.identifier) is not AdaptiveIdentifier
             or type(controller.inverse) is not InverseVoltageController
             or type(controller.force_law) not in _FORCE_LAWS):
@@ -214,7 +261,21 @@ def _controller_arrays(controller):
     force_law, width = _FORCE_LAWS[type(law)]
     return (INVERSE, force_law, 0.0, width + len(ESTIMATE_FIELDS) + 1,
             (ident._state, ident._params), (law._state, law._params),
-            (inverse._state, inverse._params))
+            (inverse._state, inverse._params), None)
+
+
+def _sensor_arrays(noise, n, steps):
+    """
+    Return the loop's ``sensors`` for the next ``steps`` samples of ``n`` floors (drawn now).
+
+    (kind, bias, entries, resolution, noise): a :class:`LabSensors`' draw (LAB), or a
+    :class:`SensorNoise`'s (NOISY, no resolution; EXACT, nothing drawn, without noise or
+    bias).
+    """
+    if isinstance(noise, LabSensors):
+        return (LAB, *noise.draw(n, steps))
+    bias, noisy, draws = noise.draw(n, steps if noise.active else 0)
+    return NOISY if noise.active else EXACT, bias, noisy, _UNUSED, draws
 
 
 def loop_for(plant, controller):
@@ -226,14 +287,16 @@ def loop_for(plant, controller):
     advanced by the same draws, the link's line, held command and drop count), and returns
     the histories (t, x, xd, abs_acc, scalars, voltage) as that loop builds them and the
     telemetry as {name: history}, the names in the order of ``controller.telemetry()``.
-    None: a ground motion the plant cannot sample on its grid (one without ``time``), the lab
-    sensor set, or a controller the module doc does not list.
+    None: a ground motion the plant cannot sample on its grid (one without ``time``), sensors
+    neither a :class:`SensorNoise` nor a :class:`LabSensors`, or a controller the module doc
+    does not list.
     """
     arrays = _controller_arrays(controller)
     if (arrays is None or plant._ground_samples is None
-            or not isinstance(plant.noise, SensorNoise)):
+            or not (isinstance(plant.noise, SensorNoise) or type(plant.noise) is LabSensors)):
         return None
-    law, force_law, constant, width, identifier, (force_state, force_params), out = arrays
+    (law, force_law, constant, width, identifier, (force_state, force_params), out,
+     observer) = arrays
     names = list(controller.telemetry())
     if len(names) != width:
         return None
@@ -247,7 +310,10 @@ def loop_for(plant, controller):
         telemetry = np.empty((width, steps))
         start = plant.k
         noise, link = plant.noise, plant.link
-        sensors = (noise.active, *noise.draw(n, steps if noise.active else 0))
+        sensors = _sensor_arrays(noise, n, steps)
+        observing = observer is not None
+        observed = ((True, observer._state, observer._params, observer.stroke_rate)
+                    if observing else (False, _UNUSED, _UNUSED, 0.0))
         line = np.array([0.0 if v is None else v for v in link._line], dtype=float)
         in_line = np.array([v is not None for v in link._line], dtype=bool)
         link_state = np.array([link._held, link.dropped], dtype=float)
@@ -256,7 +322,8 @@ def loop_for(plant, controller):
         applied, rejected = _closed_loop(
             plant.damper.model_id, plant._model, settings, plant.state, plant.damper_state,
             plant.energy, plant._work, plant._ground_samples, plant.voltage, start, sensors,
-            (faulty, lost, line, in_line, link_state), law, force_law, float(constant),
+            (faulty, lost, line, in_line, link_state), observed, law, force_law,
+            float(constant),
             identifier, force_state, force_params, out[0], out[1], x, xd, abs_acc, scalars,
             voltage, telemetry)
         plant.voltage = float(applied)

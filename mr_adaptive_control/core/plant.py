@@ -319,6 +319,20 @@ class LabSensors:
         out[indices] = value
         return out
 
+    def draw(self, n, steps):
+        """
+        Draw the noise of the next ``steps`` readings of ``n`` floors in one go.
+
+        Return (bias, indices, resolution, noise): ``indices``, the read entries of a sample
+        vector in draw order, each with its channel's ``bias`` and ``resolution``; ``noise``
+        (steps x indices.size), row k the values :meth:`read` adds at the k-th reading after
+        the bias (the sensor's noise times a standard normal). The generator advances as ``steps``
+        calls of :meth:`read` would advance it: the same standard normals, in the same order.
+        """
+        indices, noise, resolution, bias = self._entries(SAMPLE_X + 3 * n)
+        return (bias, indices, resolution,
+                noise * self._rng.standard_normal((steps, indices.size)))
+
 
 class VoltageLink:
     """
