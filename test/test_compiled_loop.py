@@ -13,11 +13,11 @@ import os
 import numpy as np
 import pytest
 
-from mr_adaptive_control import strategies
+from mr_adaptive_control import scenario, strategies
 from mr_adaptive_control.core import compiled, dampers, ground_motion as gm, jit, runner
 from mr_adaptive_control.core.lqg import LQGForceCommand
-from mr_adaptive_control.core.plant import Plant, SensorNoise, VoltageLink
-from mr_adaptive_control.core.signals import ConstantVoltage
+from mr_adaptive_control.core.plant import LabSensors, Plant, SensorNoise, VoltageLink
+from mr_adaptive_control.core.signals import ConstantVoltage, SAMPLE_X
 from mr_adaptive_control.core.structure import ShearBuilding
 from mr_adaptive_control.scenario import DEFAULT_TIME_SCALE
 
@@ -293,6 +293,120 @@ def test_faulty_plants_take_the_compiled_loop(faults, python_loop_forbidden):
 def test_supported_kinds_take_the_compiled_loop(strategy, python_loop_forbidden):
     """Every strategy's plant and controller run without the Python loop."""
     plant, controller = _build(strategy)
+    assert compiled.loop_for(plant, controller) is not None
+    runner.run(plant, controller, 0.2)
+
+
+@pytest.mark.parametrize('options', [{}, {'inverse.voltage_filter': 0.02}])
+@pytest.mark.parametrize('strategy', strategies.STRATEGIES)
+def test_lab_sensors_same_both_ways(strategy, options):
+    """
+    The lab set at its default levels, read through the observer or not: both loops agree.
+
+    Histories (the true response), telemetry (the observer's estimated stroke rate
+    included), final states and the lab sensors' generator alike; the controllers that act
+    act differently than with the ideal set (both loops ignoring the lab set would agree).
+    """
+    ideal = runner.run(*_build(strategy, **options), DURATION)
+    plant, controller = _build(strategy, sensors='lab', **options)
+    assert isinstance(plant.noise, LabSensors)
+    result = _assert_same_runs(plant, controller)
+    if strategy in ('adaptive', 'lqg'):
+        assert 'estimated_stroke_rate' in result.telemetry
+    if strategy in ('adaptive', 'lqg', 'clipped-optimal'):
+        assert not np.array_equal(result.voltage, ideal.voltage)
+
+
+@pytest.mark.parametrize('strategy', ['adaptive', 'lqg', 'clipped-optimal'])
+def test_lab_noise_of_the_noise_levels_same_both_ways(strategy):
+    """The lab set's noise at 3 % of the passive-off peaks (scenario.noise_levels) alike."""
+    values = strategies.scenario_values(strategy, sensors='lab', **scenario.EL_CENTRO)
+    levels = scenario.noise_levels(0.03, values)
+    plant, controller = strategies.build(strategy, {**values, **levels}, DT)
+    default = runner.run(*strategies.build(strategy, values, DT), 2.0)
+    result = _assert_same_runs(plant, controller, duration=2.0)
+    assert not np.array_equal(result.voltage, default.voltage)
+
+
+@pytest.mark.parametrize('strategy', ['adaptive', 'lqg', 'clipped-optimal'])
+def test_lab_sensors_non_finite_samples_rejected_alike(strategy):
+    """
+    El Centro x300 with the lab set: the observer's and the laws' rejections agree.
+
+    While the observer rejects, its estimated stroke rate (telemetry) is the last accepted one.
+    """
+    plant, controller = _build(strategy, sensors='lab')
+    plant = Plant(plant.structure, plant.damper, gm.el_centro().scaled(300.0, 5.0), DT,
+                  noise=plant.noise)
+    _assert_same_runs(plant, controller, duration=2.0)
+    rejecting = controller.command if strategy == 'clipped-optimal' else controller.observer
+    assert rejecting.rejected > 0
+
+
+def test_lab_sample_of_the_loop_is_the_read_one():
+    """The loop's lab sample is LabSensors.read()'s, byte for byte (NaNs and signs of zero)."""
+    lab = _build('none', sensors='lab')[0].noise
+    record = gm.el_centro().scaled(time_scale=5.0)
+    one_by_one, up_front = (
+        Plant(ShearBuilding(), dampers.PaperDamper(), record, DT,
+              noise=LabSensors(lab.noise, lab.resolution, lab.bias, seed=3))
+        for _ in range(2))
+    bias, indices, resolution, draws = up_front.noise.draw(3, 300)
+    seen = np.empty(up_front._sample_vector().size)
+    for k in range(300):
+        measured = one_by_one.measure().vector
+        compiled._lab_sample(up_front._sample_vector(), indices, bias, resolution, draws, k,
+                             seen)
+        assert seen.tobytes() == measured.tobytes(), k
+        one_by_one.step(1.0)
+        up_front.step(1.0)
+    assert (one_by_one.noise._rng.bit_generator.state
+            == up_front.noise._rng.bit_generator.state)
+
+
+def test_lab_sample_rounds_exact_halves_to_even_as_numpy():
+    """
+    Readings at exactly half a resolution step round to the even multiple both ways.
+
+    With a resolution of 0.5 (a power of two: the division is exact) the true values are
+    +-0.5, +-1.5 and +-2.5 steps; rounding half away from zero would give other numbers.
+    """
+    n = 3
+    halves = np.array([-0.75, -0.25, 0.25, 0.75, 1.25, -1.25])
+    sensors = LabSensors(resolution=dict.fromkeys(LabSensors.CHANNELS, 0.5))
+    bias, indices, resolution, draws = sensors.draw(n, 1)
+    sample = np.zeros(SAMPLE_X + 3 * n)
+    sample[indices] = halves
+    read = sensors.read(sample)
+    np.testing.assert_array_equal(read[indices], [-1.0, -0.0, 0.0, 1.0, 1.0, -1.0])
+    assert np.signbit(read[indices[1]]) and not np.signbit(read[indices[2]])
+    seen = np.empty(sample.size)
+    compiled._lab_sample(sample, indices, bias, resolution, draws, 0, seen)
+    assert seen.tobytes() == read.tobytes()
+
+
+def test_lab_compiled_runs_continue_as_one():
+    """Compiled lab runs of 0.6 s then 0.4 s continue the readings and the observer as one."""
+    plant, controller = _build('adaptive', sensors='lab')
+    whole = runner.run(plant, controller, 1.0, compiled=False)
+    whole_state = _final_state(plant, controller)
+    plant.reset()
+    controller.reset()
+    loop = compiled.loop_for(plant, controller)
+    parts = [loop(steps) for steps in (600, 400)]
+    for whole_history, *part_histories in zip(_history_tuple(whole),
+                                              *(part[0] for part in parts)):
+        np.testing.assert_array_equal(np.concatenate(part_histories), whole_history)
+    for key, values in whole.telemetry.items():
+        np.testing.assert_array_equal(
+            np.concatenate([part[1][key] for part in parts]), values, err_msg=key)
+    assert _final_state(plant, controller)[2][0] == whole_state[2][0]
+
+
+@pytest.mark.parametrize('strategy', strategies.STRATEGIES)
+def test_lab_sensors_take_the_compiled_loop(strategy, python_loop_forbidden):
+    """Every strategy with the lab set runs without the Python loop."""
+    plant, controller = _build(strategy, sensors='lab')
     assert compiled.loop_for(plant, controller) is not None
     runner.run(plant, controller, 0.2)
 
