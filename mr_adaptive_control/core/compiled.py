@@ -5,22 +5,28 @@ Sample by sample it does what the runner's Python loop does -- the plant measure
 controller turns the sample into a voltage, the plant applies it over [t_k, t_k+1] -- through
 the very kernels the classes' methods call (the plant's ``_measure`` and ``_step``,
 ``identifier_update``, ``reference_update``, ``lqg_update``, ``clipped_voltage``,
-``inverse_update`` and the telemetry writers), on the objects' own state vectors. So both loops
-give the same numbers, bit for bit, and leave the plant and the controller in the same state.
+``inverse_update``, the observer's ``observe`` and the telemetry writers), on the objects' own
+state vectors. So both loops give the same numbers, bit for bit, and leave the plant and the
+controller in the same state.
 
-Sensor noise and a faulty :class:`VoltageLink` are drawn up front, before the loop, from their
-own generators (:meth:`SensorNoise.draw`, :meth:`VoltageLink.draw_drops`): the same numbers in
-the same order as the Python loop draws them sample by sample, and the generators end in the
-same state. The controller sees the noisy sample (the stroke and its rate recomputed from the
-noisy x and x' as :meth:`Plant.measure` does), the histories keep the true one; the link's
-delay line runs in the loop and its contents, held command and drop count are written back.
+Sensor noise, a lab's sensor errors and a faulty :class:`VoltageLink` are drawn up front,
+before the loop, from their own generators (:meth:`SensorNoise.draw`, :meth:`LabSensors.draw`,
+:meth:`VoltageLink.draw_drops`): the same numbers in the same order as the Python loop draws
+them sample by sample, and the generators end in the same state. The controller sees the noisy
+sample (the stroke and its rate recomputed from the noisy x and x' as :meth:`Plant.measure`
+does) or the lab's reading (as :meth:`LabSensors.read` makes it: NaN where the lab does not
+measure), the histories keep the true one; the link's delay line runs in the loop and its
+contents, held command and drop count are written back.
 
-It covers a plant with a ground motion sampled on its grid (with any sensor noise and link),
-driven by the controllers of ``strategies.py``: :class:`ConstantVoltage`,
-:class:`ClippedOptimalController` on an :class:`LQGForceCommand`, and
-:class:`InverseControlLoop` of an :class:`AdaptiveIdentifier`, an
+It covers a plant with a ground motion sampled on its grid (with any :class:`SensorNoise` or
+the :class:`LabSensors` set, and any link), driven by the controllers of ``strategies.py``:
+:class:`ConstantVoltage`, :class:`ClippedOptimalController` on an :class:`LQGForceCommand`,
+and :class:`InverseControlLoop` of an :class:`AdaptiveIdentifier`, an
 :class:`InverseVoltageController` and an :class:`AdaptiveReferenceController` or
-:class:`LQGForceCommand` force law. The classes must be exactly these (a subclass may change
+:class:`LQGForceCommand` force law, that loop also read through a :class:`StateObserver`
+(:class:`ObservedController`; its telemetry's estimated stroke rate is the one ``observe``
+writes into the sample, held over the samples it rejects, as the observer's ``stroke_rate``
+of its unchanged estimate is). The classes must be exactly these (a subclass may change
 ``update``); :func:`loop_for` returns None for anything else and the runner keeps its Python
 loop.
 """
@@ -37,7 +43,7 @@ from mr_adaptive_control.core.jit import kernel
 from mr_adaptive_control.core.lqg import (clipped_voltage, ClippedOptimalController,
                                           lqg_telemetry, LQG_TELEMETRY_NAMES, lqg_update,
                                           LQGForceCommand)
-from mr_adaptive_control.core.observer import ObservedController, observe, StateObserver
+from mr_adaptive_control.core.observer import observe, ObservedController, StateObserver
 from mr_adaptive_control.core.plant import (_layout, _measure, _step, ground_sample,
                                             LabSensors, SensorNoise)
 from mr_adaptive_control.core.reference import (AdaptiveReferenceController, reference_telemetry,
@@ -190,6 +196,7 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
             _lab_sample(sample, entries, bias, resolution, noise, j, seen)
         if observing and observe(observer_state, observer_params, seen, read):
             # the observer's stroke_rate: that of its estimate, held over rejected samples
+            # (-gamma^T x' summed from 0.0, as the property's numpy dot: see _noisy_sample)
             estimated_rate = read[SAMPLE_RATE]
         if law == CONSTANT:
             command = constant
