@@ -69,7 +69,9 @@ import scipy.linalg
 from mr_adaptive_control.core import validation as check
 from mr_adaptive_control.core.jit import kernel, state_value
 from mr_adaptive_control.core.observer import (DEFAULT_ACCELERATION_BIAS_DRIFT,
-                                               DEFAULT_STROKE_BIAS_DRIFT, ESTIMATE,
+                                               DEFAULT_ACCELERATION_NOISE_STD,
+                                               DEFAULT_STROKE_BIAS_DRIFT,
+                                               DEFAULT_STROKE_NOISE_STD, ESTIMATE,
                                                kalman_commit, kalman_correct,
                                                kalman_parameters, lab_filter, LAST_FORCE,
                                                measured_finite, OUTPUT, parameters_end,
@@ -90,10 +92,6 @@ DEFAULT_PROCESS_NOISE_STD = 0.5
 #: Default displacement and velocity measurement-noise standard deviations (m, m/s).
 DEFAULT_DISPLACEMENT_NOISE_STD = 1e-5
 DEFAULT_VELOCITY_NOISE_STD = 1e-3
-#: Default acceleration and stroke measurement-noise standard deviations of the lab sensor set
-#: (m/s^2, m): the observer's (core.observer), whose filter the law's is with that set.
-DEFAULT_ACCELERATION_NOISE_STD = 0.02
-DEFAULT_STROKE_NOISE_STD = 5e-6
 
 
 def _floor_list(measured_floors, n):

@@ -54,6 +54,10 @@ from mr_adaptive_control.core.structure import ShearBuilding
 
 #: The sensor sets: the plant's paper-literal ideal one and a lab's.
 SENSOR_SETS = ('ideal', 'lab')
+#: Default accelerometer and stroke noise standard deviations of the lab filter (m/s^2, m),
+#: the observer's and, with the lab set, the LQG law's.
+DEFAULT_ACCELERATION_NOISE_STD = 0.02
+DEFAULT_STROKE_NOISE_STD = 5e-6
 #: Default drift intensities of the lab filter's sensor offsets (m/s^2 and m per sqrt(s)).
 DEFAULT_ACCELERATION_BIAS_DRIFT = 0.01
 DEFAULT_STROKE_BIAS_DRIFT = 1e-5
@@ -347,7 +351,8 @@ class StateObserver:
     """
 
     def __init__(self, structure, dt=1e-3, process_noise_std=0.3,
-                 acceleration_noise_std=0.02, stroke_noise_std=5e-6,
+                 acceleration_noise_std=DEFAULT_ACCELERATION_NOISE_STD,
+                 stroke_noise_std=DEFAULT_STROKE_NOISE_STD,
                  acceleration_bias_drift=DEFAULT_ACCELERATION_BIAS_DRIFT,
                  stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT):
         if not isinstance(structure, ShearBuilding):
