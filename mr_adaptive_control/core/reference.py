@@ -11,6 +11,19 @@ is (26) f_c = kappa xi_1 - phi_S^T theta_S_hat, adapted by (23) theta_S_hat' = -
 Discretisation: q is the exact zero-order-hold solution of its filter; (23) is integrated with
 the signals held over a sample (exact for held signals).
 
+Ground-motion washout (``washout`` = omega_w > 0; 0 is the paper's (16)): floor 1 is isolated
+only from the ground acceleration above omega_w and follows the rest. The measured x''_g is
+split into a low-passed part g_L = (sqrt2 omega_w s + omega_w^2) / (s^2 + sqrt2 omega_w s +
+omega_w^2) x''_g (Butterworth) and the high-passed rest x''_g - g_L, which replaces x''_g on the
+right of (16): x1'' + 2 zeta omega x1' + omega^2 x1 = -(x''_g - g_L). Below the structure's
+first mode it moves with the ground as one body, and isolating floor 1 there would ask the
+damper's stroke to carry the ground displacement (a record with a large low-frequency ground
+velocity then sets the sign of xi_1, and so the damper's switching, through q). The filter
+becomes q = (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g - g_L), and m1 xi_1' = -phi_S^T theta_S - f
+holds with the regressor's last entry -omega^2 x1 + 2 zeta omega q + g_L, so (23) is the same
+gradient law (the Lyapunov function (19) is unchanged). g_L is the exact zero-order-hold
+solution of its filter for the held x''_g.
+
 A semi-active damper delivers f != f_c (it only dissipates and saturates), and (23) assumes
 f = f_c. Modifications (documented parameters; set them to zero/None for the paper-literal law):
 
@@ -74,13 +87,34 @@ def structure_theta(structure):
 # Layout of the controller's state vector, whose last entries are the scratch of one update
 # (the next theta_S_hat and phi_S, kept apart until the update is known finite; they hold
 # nothing between samples), and of its parameter vector (0 stands for an option that is off).
-# _FORCE_COMMAND is the f_c sent, _COMMAND the law's own (before command_limit).
-(_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED, _COMMAND, _THETA_NEXT,
- _PHI_NEXT) = (0, 5, 6, 7, 8, 9, 14, 15, 16, 21)
-_STATE_SIZE = 26
+# _FORCE_COMMAND is the f_c sent, _COMMAND the law's own (before command_limit); _WASHOUT the
+# washout filter's state (g_L's filter output and its derivative).
+(_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED, _COMMAND, _WASHOUT,
+ _THETA_NEXT, _PHI_NEXT) = (0, 5, 6, 7, 8, 9, 14, 15, 16, 18, 23)
+_STATE_SIZE = 28
 (_OMEGA, _ZETA, _KAPPA, _GAIN, _DT, _LEAKAGE, _PRIOR, _LOW, _HIGH, _M1_NOMINAL, _FORCE_LIMIT,
- _Q_DECAY, _Q_INPUT, _E_DECAY, _E_INPUT, _COMMAND_LIMIT, _ANTI_WINDUP) = (
-    0, 1, 2, 3, 28, 29, 30, 35, 40, 45, 46, 47, 48, 49, 50, 51, 52)
+ _Q_DECAY, _Q_INPUT, _E_DECAY, _E_INPUT, _COMMAND_LIMIT, _ANTI_WINDUP, _WASHOUT_ON,
+ _WASHOUT_DECAY, _WASHOUT_INPUT, _WASHOUT_OUTPUT) = (
+    0, 1, 2, 3, 28, 29, 30, 35, 40, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 58, 60)
+#: Damping ratio of the washout's filter (Butterworth: maximally flat).
+WASHOUT_DAMPING = 1.0 / math.sqrt(2.0)
+
+
+def washout_matrices(omega_w, dt):
+    """
+    Return (A_d, b_d, c) of g_L's filter (module doc), exact zero-order hold at ``dt``.
+
+    The state w = (z, z') of z'' + sqrt2 omega_w z' + omega_w^2 z = x''_g, g_L = c^T w with
+    c = (omega_w^2, sqrt2 omega_w); A_d = e^(A dt) in closed form (the poles -sigma +- j w_d),
+    b_d = A^-1 (A_d - I) (0, 1).
+    """
+    sigma = WASHOUT_DAMPING * omega_w
+    damped = omega_w * math.sqrt(1.0 - WASHOUT_DAMPING ** 2)
+    a = np.array([[0.0, 1.0], [-omega_w ** 2, -2.0 * sigma]])
+    decay = math.exp(-sigma * dt) * (math.cos(damped * dt) * np.eye(2)
+                                     + math.sin(damped * dt) / damped * (a + sigma * np.eye(2)))
+    b_d = np.linalg.solve(a, (decay - np.eye(2)) @ np.array([0.0, 1.0]))
+    return decay, b_d, np.array([omega_w ** 2, 2.0 * sigma])
 #: Names of :func:`reference_telemetry`'s values, in order.
 TELEMETRY_NAMES = ('xi_1', 'force_command', *THETA_S_NAMES)
 
@@ -123,6 +157,18 @@ def reference_update(state, p, sample, low, high):
     w2 = p[_OMEGA] * p[_OMEGA]
     a = 2.0 * p[_ZETA] * p[_OMEGA]
     q = state[_Q]
+    ground = sample[SAMPLE_GROUND]
+    isolated = ground                   # the part of x''_g floor 1 is isolated from
+    washout = p[_WASHOUT_ON] > 0.0
+    followed = z_next = dz_next = 0.0
+    if washout:
+        z, dz = state[_WASHOUT], state[_WASHOUT + 1]
+        followed = p[_WASHOUT_OUTPUT] * z + p[_WASHOUT_OUTPUT + 1] * dz       # g_L
+        isolated = ground - followed
+        z_next = (p[_WASHOUT_DECAY] * z + p[_WASHOUT_DECAY + 1] * dz
+                  + p[_WASHOUT_INPUT] * ground)
+        dz_next = (p[_WASHOUT_DECAY + 2] * z + p[_WASHOUT_DECAY + 3] * dz
+                   + p[_WASHOUT_INPUT + 1] * ground)
     deficiency_error = state[_DEFICIENCY]
     if p[_M1_NOMINAL] > 0.0:
         # The delivered force of sample k answers the command of sample k-1.
@@ -135,6 +181,8 @@ def reference_update(state, p, sample, low, high):
     state[phi + 2] = v1
     state[phi + 3] = v2
     state[phi + 4] = -w2 * x1 + a * q
+    if washout:
+        state[phi + 4] += followed
     phi_theta = 0.0
     for i in range(5):
         phi_theta += state[phi + i] * state[_THETA + i]
@@ -151,11 +199,17 @@ def reference_update(state, p, sample, low, high):
             state[_THETA_NEXT + i] = state[_THETA + i]
     else:
         _adapt(state, p, error)
-    q = p[_Q_DECAY] * q + p[_Q_INPUT] * (w2 * x1 + sample[SAMPLE_GROUND])
+    q = p[_Q_DECAY] * q + p[_Q_INPUT] * (w2 * x1 + isolated)
     if not (np.isfinite(fc) and np.isfinite(q) and np.isfinite(deficiency_error)
             and all_finite(state, _THETA_NEXT, _THETA_NEXT + 5)):
         state[_REJECTED] += 1.0
         return state[_FORCE_COMMAND]
+    if washout:
+        if not (np.isfinite(z_next) and np.isfinite(dz_next)):
+            state[_REJECTED] += 1.0
+            return state[_FORCE_COMMAND]
+        state[_WASHOUT] = z_next
+        state[_WASHOUT + 1] = dz_next
     for i in range(5):
         state[_THETA + i] = state[_THETA_NEXT + i]
         state[_PHI + i] = state[phi + i]
@@ -181,7 +235,8 @@ class AdaptiveReferenceController:
     Eqs. (16)-(26) with the modifications of the module doc.
 
     Parameters (SI): ``dt`` sample time; ``omega`` (rad/s) and ``zeta`` of (16); ``kappa``
-    (N*s/m) > 0; ``gain`` P (scalar, diagonal or 5x5, positive definite); ``theta_0`` initial
+    (N*s/m) > 0; ``washout`` omega_w (rad/s) of the module doc's ground-motion washout (0:
+    off, the paper's (16)); ``gain`` P (scalar, diagonal or 5x5, positive definite); ``theta_0`` initial
     theta_S_hat (the paper's zeros by default); ``theta_min``/``theta_max`` projection box
     (default [0, 2 theta] of the paper's nominal structure, sign-wise); ``leakage`` >= 0
     (1/s); ``theta_prior`` leakage target; ``m1_nominal`` (kg) for the augmented error
@@ -195,7 +250,7 @@ class AdaptiveReferenceController:
                  gain=(1.0e11, 1.0e11, 1.0e5, 1.0e5, 1.0e5), theta_0=(0.0,) * 5,
                  theta_min=DEFAULT_THETA_MIN, theta_max=DEFAULT_THETA_MAX, leakage=1.0,
                  theta_prior=(0.0,) * 5, m1_nominal=PAPER_THETA_S[4], force_limit=0.0,
-                 command_limit=False, anti_windup=False):
+                 command_limit=False, anti_windup=False, washout=0.0):
         self.dt = check.positive('dt', dt)
         self.omega = check.positive('omega', omega)
         self.zeta = check.positive('zeta', zeta)
@@ -217,6 +272,9 @@ class AdaptiveReferenceController:
         self.force_limit = check.non_negative('force_limit', force_limit) or None
         self.command_limit = check.boolean('command_limit', command_limit)
         self.anti_windup = check.boolean('anti_windup', anti_windup)
+        self.washout = check.non_negative('washout', washout)
+        washout_filter = ((np.zeros((2, 2)), np.zeros(2), np.zeros(2)) if self.washout == 0.0
+                          else washout_matrices(self.washout, self.dt))
         a = 2.0 * self.zeta * self.omega
         q_decay = math.exp(-a * self.dt)
         e_decay = e_input = 0.0
@@ -224,11 +282,12 @@ class AdaptiveReferenceController:
             b = self.kappa / self.m1_nominal
             e_decay = math.exp(-b * self.dt)
             e_input = (1.0 - e_decay) / self.kappa
-        self._params = np.array([
-            self.omega, self.zeta, self.kappa, *self.gain.ravel(), self.dt, self.leakage,
-            *self.theta_prior, *self.theta_min, *self.theta_max, self.m1_nominal or 0.0,
-            self.force_limit or 0.0, q_decay, (1.0 - q_decay) / a, e_decay, e_input,
-            float(self.command_limit), float(self.anti_windup)])
+        self._params = np.concatenate([
+            (self.omega, self.zeta, self.kappa), self.gain.ravel(), (self.dt, self.leakage),
+            self.theta_prior, self.theta_min, self.theta_max,
+            (self.m1_nominal or 0.0, self.force_limit or 0.0, q_decay, (1.0 - q_decay) / a,
+             e_decay, e_input, float(self.command_limit), float(self.anti_windup),
+             self.washout), *(m.ravel() for m in washout_filter)])
         self._state = np.zeros(_STATE_SIZE)
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
