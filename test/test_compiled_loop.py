@@ -117,9 +117,14 @@ def test_options_same_both_ways():
                                      {'reference.command_limit': True},
                                      {'reference.anti_windup': True},
                                      {'reference.command_limit': True,
-                                      'reference.anti_windup': True}])
+                                      'reference.anti_windup': True},
+                                     {'reference.washout': 30.0},
+                                     {'reference.washout': 30.0, 'sensors': 'lab'}])
 def test_damper_limits_of_the_reference_same_both_ways(options):
-    """The voltage lag, and the inverse's force range for the reference law, alike both ways."""
+    """
+    The voltage lag, the inverse's force range for the reference law and its ground-motion
+    washout (with the ideal and the lab sensors), alike both ways.
+    """
     _assert_same_runs(*_build('adaptive', **options))
 
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from mr_adaptive_control import strategies
+from mr_adaptive_control import scenario, strategies
 from mr_adaptive_control.core import dampers, ground_motion as gm
 from mr_adaptive_control.core.plant import Plant
 from mr_adaptive_control.core.reference import (AdaptiveReferenceController, PAPER_THETA_S,
-                                                structure_theta)
+                                                structure_theta, WASHOUT_DAMPING)
 from mr_adaptive_control.core.runner import run
 from mr_adaptive_control.core.signals import Measurement
 from mr_adaptive_control.core.structure import ShearBuilding
@@ -46,6 +46,44 @@ def test_filter_is_exact_zoh_of_its_transfer_function(omega, zeta):
     u = omega ** 2 * x1 + ag
     _, ref, _ = scipy.signal.lsim(([1.0], [1.0, 2.0 * zeta * omega]), u, t, interp=False)
     np.testing.assert_allclose(q, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize('omega_w', [5.0, 30.0])
+def test_washout_filter_is_exact_zoh_of_its_transfer_function(omega_w):
+    """
+    With the washout: g_L = exact ZOH of (sqrt2 w_w s + w_w^2)/(s^2 + sqrt2 w_w s + w_w^2)
+    x''_g, q = exact ZOH of (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g - g_L), and the
+    regressor's last entry -omega^2 x1 + 2 zeta omega q + g_L (lsim).
+    """
+    dt, omega, zeta = 1e-3, 0.5, 0.7
+    n = 3000
+    rng = np.random.default_rng(2)
+    t = np.arange(n) * dt
+    x1 = 0.01 * np.sin(2.0 * math.pi * 3.0 * t) + 1e-3 * rng.standard_normal(n)
+    v1 = rng.standard_normal(n)
+    ag = 3.0 * np.sin(2.0 * math.pi * 1.3 * t) + rng.standard_normal(n)
+    ctl = AdaptiveReferenceController(dt, omega=omega, zeta=zeta, washout=omega_w, **LITERAL)
+    q, phi_5 = np.empty(n), np.empty(n)
+    for k in range(n):
+        ctl.update(_meas([x1[k], 0.0, 0.0], [v1[k], 0.0, 0.0], ag[k]))
+        q[k] = ctl.xi - v1[k]
+        phi_5[k] = ctl.phi[4]
+    two_sigma = 2.0 * WASHOUT_DAMPING * omega_w
+    _, followed, _ = scipy.signal.lsim(([two_sigma, omega_w ** 2],
+                                        [1.0, two_sigma, omega_w ** 2]), ag, t, interp=False)
+    a = 2.0 * zeta * omega
+    _, ref, _ = scipy.signal.lsim(([1.0], [1.0, a]), omega ** 2 * x1 + ag - followed, t,
+                                  interp=False)
+    np.testing.assert_allclose(q, ref, rtol=1e-9, atol=1e-9 * np.abs(ref).max())
+    expected = -omega ** 2 * x1 + a * ref + followed
+    np.testing.assert_allclose(phi_5, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    # the filter passes a constant x''_g to g_L (DC gain 1): the isolated part decays
+    paper = AdaptiveReferenceController(dt, omega=omega, zeta=zeta, **LITERAL)
+    washed = AdaptiveReferenceController(dt, omega=omega, zeta=zeta, washout=omega_w, **LITERAL)
+    for k in range(int(round(20.0 / omega_w / dt))):
+        paper.update(_meas([0.0] * 3, [0.0] * 3, 1.0))
+        washed.update(_meas([0.0] * 3, [0.0] * 3, 1.0))
+    assert abs(washed.q) < 0.02 * abs(paper.q)
 
 
 def test_command_force_26_on_hand_made_inputs():
@@ -138,6 +176,53 @@ def test_lyapunov_property_with_ideal_actuator(structure):
     assert drop == pytest.approx(ctl.kappa * np.sum(xi ** 2) * 1e-3, rel=0.08)
 
 
+def test_lyapunov_property_with_the_washout():
+    """
+    The washout keeps (23) the gradient law of (19): with f = f_c, V_S never grows, xi_1 -> 0.
+
+    Measured (3-DOF, El Centro x5, omega_w 30 rad/s): RMS xi over the last second 6.7 % of
+    the first second's.
+    """
+    record = gm.el_centro().scaled(time_scale=5)
+    t, xi, _, lyap, ctl = _ideal_loop(ShearBuilding(), record, 7.0, washout=30.0, **LITERAL)
+    first = np.sqrt(np.mean(xi[t < 1.0] ** 2))
+    last = np.sqrt(np.mean(xi[t >= 6.0] ** 2))
+    assert first > 0.0 and last < 0.1 * first
+    assert lyap.max() <= lyap[0] * (1.0 + 1e-5)
+    assert np.max(np.diff(lyap)) <= 1e-5 * lyap[0]
+
+
+#: The Kanai-Tajimi record of config/studies/lab.yaml, played at its own time scale.
+KANAI_TAJIMI = {'duration': 30.0, 'omega_g': 15.6, 'zeta_g': 0.6, 'pga': 3.0, 'seed': 0}
+
+
+def _rms_accel(strategy, record, time_scale, **options):
+    """RMS absolute acceleration per floor of ``strategy``, noise-free sensors (m/s^2)."""
+    overrides = dict(scenario.scenario_overrides(time_scale=time_scale), **options)
+    _, result, _ = scenario.run_scenario(strategy, overrides, record=record)
+    return np.sqrt(np.mean(result.abs_acc ** 2, axis=0))
+
+
+def test_washout_brings_the_adaptive_loop_below_lqg_on_kanai_tajimi_floors_2_3():
+    """
+    The paper's law is above LQG + inverse at floors 2-3 on Kanai-Tajimi; omega_w 30 rad/s
+    brings every floor there below LQG and keeps El Centro x5 below it at every floor.
+
+    Measured (RMS / LQG's, floors 1/2/3): Kanai-Tajimi 0.887/1.016/1.038 without, 0.912/
+    0.947/0.939 with; El Centro x5 0.719/0.715/0.708 without, 0.678/0.798/0.825 with.
+    """
+    kanai_tajimi, el_centro = gm.kanai_tajimi(**KANAI_TAJIMI), gm.el_centro()
+    for record, time_scale in ((kanai_tajimi, 1.0), (el_centro, 5.0)):
+        lqg = _rms_accel('lqg', record, time_scale)
+        paper = _rms_accel('adaptive', record, time_scale) / lqg
+        washed = _rms_accel('adaptive', record, time_scale, **{'reference.washout': 30.0}) / lqg
+        if record is kanai_tajimi:
+            assert np.all(paper[1:] > 1.01)
+            assert np.all(washed[1:] < 0.96) and washed[0] < 0.95
+        else:
+            assert np.all(paper < 0.75) and np.all(washed < 0.85)
+
+
 @pytest.fixture(scope='module')
 def strong_record_run():
     """Run the default fully adaptive loop on the paper's damper, 60 s Kanai-Tajimi, pga 5."""
@@ -210,6 +295,7 @@ def test_kappa_at_or_below_three_halves_warns():
     ({'theta_min': (1.0,) * 5, 'theta_max': (0.0,) * 5}, 'theta_min'),
     ({'leakage': -1.0}, 'leakage'), ({'m1_nominal': -1.0}, 'm1_nominal'),
     ({'force_limit': -1.0}, 'force_limit'), ({'theta_prior': (0.0,) * 3}, 'theta_prior'),
+    ({'washout': -1.0}, 'washout'), ({'washout': math.inf}, 'washout'),
 ])
 def test_validation(kwargs, name):
     """Each bad parameter raises ConfigError naming it."""
