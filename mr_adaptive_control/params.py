@@ -387,7 +387,7 @@ PARAMETERS = _rows(
           1e-12, 1e6, change='live'),
     Param('reference.washout', 0.0, 'rad/s', 'corner omega_w of a Butterworth high-pass on '
           'the ground acceleration the reference model (16) isolates floor 1 from; below it '
-          'floor 1 follows the ground (0: off, the paper\'s (16); a choice: below the '
+          "floor 1 follows the ground (0: off, the paper's (16); a choice: below the "
           "structure's first natural frequency)", 0.0, 1e6, change='live'),
     Param('reference.kappa', 1.0e4, 'N s/m', 'sliding gain kappa (> 3/2 for the stability '
           'condition (33))', 1e-12, 1e15, change='live'),

@@ -122,8 +122,10 @@ def test_options_same_both_ways():
                                      {'reference.washout': 30.0, 'sensors': 'lab'}])
 def test_damper_limits_of_the_reference_same_both_ways(options):
     """
-    The voltage lag, the inverse's force range for the reference law and its ground-motion
-    washout (with the ideal and the lab sensors), alike both ways.
+    The reference law's options alike both ways.
+
+    The voltage lag, the inverse's force range for the reference law and the law's
+    ground-motion washout (with the ideal and the lab sensors).
     """
     _assert_same_runs(*_build('adaptive', **options))
 

@@ -51,9 +51,10 @@ def test_filter_is_exact_zoh_of_its_transfer_function(omega, zeta):
 @pytest.mark.parametrize('omega_w', [5.0, 30.0])
 def test_washout_filter_is_exact_zoh_of_its_transfer_function(omega_w):
     """
-    With the washout: g_L = exact ZOH of (sqrt2 w_w s + w_w^2)/(s^2 + sqrt2 w_w s + w_w^2)
-    x''_g, q = exact ZOH of (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g - g_L), and the
-    regressor's last entry -omega^2 x1 + 2 zeta omega q + g_L (lsim).
+    With the washout, g_L, q and the regressor's last entry are their filters' exact ZOH.
+
+    g_L of (sqrt2 w_w s + w_w^2)/(s^2 + sqrt2 w_w s + w_w^2) x''_g, q of (s + 2 zeta
+    omega)^-1 (omega^2 x1 + x''_g - g_L), the entry -omega^2 x1 + 2 zeta omega q + g_L (lsim).
     """
     dt, omega, zeta = 1e-3, 0.5, 0.7
     n = 3000
@@ -205,8 +206,10 @@ def _rms_accel(strategy, record, time_scale, **options):
 
 def test_washout_brings_the_adaptive_loop_below_lqg_on_kanai_tajimi_floors_2_3():
     """
-    The paper's law is above LQG + inverse at floors 2-3 on Kanai-Tajimi; omega_w 30 rad/s
-    brings every floor there below LQG and keeps El Centro x5 below it at every floor.
+    Washout 30 rad/s: the adaptive loop below LQG + inverse at every floor of both records.
+
+    The paper's law is above LQG at floors 2-3 on Kanai-Tajimi; omega_w 30 rad/s brings every
+    floor there below LQG and keeps El Centro x5 below it at every floor.
 
     Measured (RMS / LQG's, floors 1/2/3): Kanai-Tajimi 0.887/1.016/1.038 without, 0.912/
     0.947/0.939 with; El Centro x5 0.719/0.715/0.708 without, 0.678/0.798/0.825 with.

@@ -15,12 +15,14 @@ Ground-motion washout (``washout`` = omega_w > 0; 0 is the paper's (16)): floor 
 only from the ground acceleration above omega_w and follows the rest. The measured x''_g is
 split into a low-passed part g_L = (sqrt2 omega_w s + omega_w^2) / (s^2 + sqrt2 omega_w s +
 omega_w^2) x''_g (Butterworth) and the high-passed rest x''_g - g_L, which replaces x''_g on the
-right of (16): x1'' + 2 zeta omega x1' + omega^2 x1 = -(x''_g - g_L). Below the structure's
-first mode it moves with the ground as one body, and isolating floor 1 there would ask the
-damper's stroke to carry the ground displacement (a record with a large low-frequency ground
-velocity then sets the sign of xi_1, and so the damper's switching, through q). The filter
-becomes q = (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g - g_L), and m1 xi_1' = -phi_S^T theta_S - f
-holds with the regressor's last entry -omega^2 x1 + 2 zeta omega q + g_L, so (23) is the same
+right of (16): x1'' + 2 zeta omega x1' + omega^2 x1 = -(x''_g - g_L). Below its first natural
+frequency the structure moves with the ground as one body, and isolating floor 1 there would
+ask the damper's stroke to carry the ground displacement: on a record with a large
+low-frequency ground velocity, q holds that velocity and sets the sign of xi_1, and so the
+damper's switching, whatever the structure does. A constant offset of the measured x''_g goes
+to g_L too (the filter's gain at 0 is 1) instead of building up in q. The filter becomes
+q = (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g - g_L), and m1 xi_1' = -phi_S^T theta_S - f holds
+with the regressor's last entry -omega^2 x1 + 2 zeta omega q + g_L, so (23) is the same
 gradient law (the Lyapunov function (19) is unchanged). g_L is the exact zero-order-hold
 solution of its filter for the held x''_g.
 
@@ -88,7 +90,7 @@ def structure_theta(structure):
 # (the next theta_S_hat and phi_S, kept apart until the update is known finite; they hold
 # nothing between samples), and of its parameter vector (0 stands for an option that is off).
 # _FORCE_COMMAND is the f_c sent, _COMMAND the law's own (before command_limit); _WASHOUT the
-# washout filter's state (g_L's filter output and its derivative).
+# state w = (z, z') of g_L's filter (washout_matrices).
 (_THETA, _Q, _DEFICIENCY, _XI, _FORCE_COMMAND, _PHI, _REJECTED, _COMMAND, _WASHOUT,
  _THETA_NEXT, _PHI_NEXT) = (0, 5, 6, 7, 8, 9, 14, 15, 16, 18, 23)
 _STATE_SIZE = 28
@@ -96,6 +98,8 @@ _STATE_SIZE = 28
  _Q_DECAY, _Q_INPUT, _E_DECAY, _E_INPUT, _COMMAND_LIMIT, _ANTI_WINDUP, _WASHOUT_ON,
  _WASHOUT_DECAY, _WASHOUT_INPUT, _WASHOUT_OUTPUT) = (
     0, 1, 2, 3, 28, 29, 30, 35, 40, 45, 46, 47, 48, 49, 50, 51, 52, 53, 54, 58, 60)
+#: Names of :func:`reference_telemetry`'s values, in order.
+TELEMETRY_NAMES = ('xi_1', 'force_command', *THETA_S_NAMES)
 #: Damping ratio of the washout's filter (Butterworth: maximally flat).
 WASHOUT_DAMPING = 1.0 / math.sqrt(2.0)
 
@@ -115,8 +119,6 @@ def washout_matrices(omega_w, dt):
                                      + math.sin(damped * dt) / damped * (a + sigma * np.eye(2)))
     b_d = np.linalg.solve(a, (decay - np.eye(2)) @ np.array([0.0, 1.0]))
     return decay, b_d, np.array([omega_w ** 2, 2.0 * sigma])
-#: Names of :func:`reference_telemetry`'s values, in order.
-TELEMETRY_NAMES = ('xi_1', 'force_command', *THETA_S_NAMES)
 
 
 @kernel(inline='always')
@@ -236,14 +238,14 @@ class AdaptiveReferenceController:
 
     Parameters (SI): ``dt`` sample time; ``omega`` (rad/s) and ``zeta`` of (16); ``kappa``
     (N*s/m) > 0; ``washout`` omega_w (rad/s) of the module doc's ground-motion washout (0:
-    off, the paper's (16)); ``gain`` P (scalar, diagonal or 5x5, positive definite); ``theta_0`` initial
-    theta_S_hat (the paper's zeros by default); ``theta_min``/``theta_max`` projection box
-    (default [0, 2 theta] of the paper's nominal structure, sign-wise); ``leakage`` >= 0
-    (1/s); ``theta_prior`` leakage target; ``m1_nominal`` (kg) for the augmented error
-    (0: off); ``force_limit`` (N): |f_c| is clipped to it (0: no clip); ``command_limit`` and
-    ``anti_windup`` (bool) the damper's limits of the module doc. The defaults are the
-    project's one documented parameter set; 0 switches an option off because a ROS parameter
-    cannot be None.
+    off, the paper's (16)); ``gain`` P (scalar, diagonal or 5x5, positive definite);
+    ``theta_0`` initial theta_S_hat (the paper's zeros by default); ``theta_min``/
+    ``theta_max`` projection box (default [0, 2 theta] of the paper's nominal structure,
+    sign-wise); ``leakage`` >= 0 (1/s); ``theta_prior`` leakage target; ``m1_nominal`` (kg)
+    for the augmented error (0: off); ``force_limit`` (N): |f_c| is clipped to it (0: no
+    clip); ``command_limit`` and ``anti_windup`` (bool) the damper's limits of the module doc.
+    The defaults are the project's one documented parameter set; 0 switches an option off
+    because a ROS parameter cannot be None.
     """
 
     def __init__(self, dt, omega=0.5, zeta=0.7, kappa=1.0e4,
