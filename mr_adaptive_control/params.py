@@ -380,6 +380,10 @@ PARAMETERS = _rows(
     Param('identifier.epsilon_max', 500.0, 'N', 'bounded step: the output error one sample '
           'feeds the law (12) and the observer (9) is clipped to +-epsilon_max',
           1e-12, 1e15, change='live'),
+    Param('identifier.regression_filter', 0.0, 's', 'time constant of one first-order '
+          'low-pass applied to both the regressor phi_M and its target force before the law '
+          '(12)-(13), so stroke-rate noise above its corner does not bias the estimate (0: off)',
+          0.0, 10.0, change='next_run'),
     # -- the adaptive reference controller (16)-(26)
     Param('reference.omega', 0.5, 'rad/s', 'reference model frequency omega of (16)',
           1e-12, 1e6, change='live'),

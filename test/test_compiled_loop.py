@@ -113,6 +113,15 @@ def test_options_same_both_ways():
     _assert_same_runs(plant, controller)
 
 
+@pytest.mark.parametrize('options', [{'sensors': 'lab'}, {'identifier.known_s0a0': 0.0}])
+def test_regression_filter_same_both_ways(options):
+    """The identifier's regression filter (both of its targets) alike; it changes the run."""
+    plain = runner.run(*_build('adaptive', **options), DURATION)
+    plant, controller = _build('adaptive', **{'identifier.regression_filter': 0.01, **options})
+    result = _assert_same_runs(plant, controller)
+    assert not np.array_equal(result.voltage, plain.voltage)
+
+
 @pytest.mark.parametrize('options', [{'inverse.voltage_filter': 0.02},
                                      {'reference.command_limit': True},
                                      {'reference.anti_windup': True},

@@ -173,6 +173,22 @@ def test_physical_parameters_recovered(record_1ms):
     assert p['sigma_2'] == 440.0
 
 
+def test_regression_filter_keeps_the_regression_exact(record_1ms):
+    """
+    Noise-free, the filtered law finds the true theta: the filter is on both sides of (6).
+
+    Every theta_M ends within 1 % of the truth, as without the filter (within 2 % of that
+    run's), although the path there differs.
+    """
+    plain = identify(AdaptiveIdentifier(1e-3), record_1ms)
+    ident = AdaptiveIdentifier(1e-3, regression_filter=0.01)
+    filtered = identify(ident, record_1ms)
+    assert ident.regression_filter == 0.01
+    assert np.all(np.abs(filtered[-1] / TRUE.theta - 1.0) < 0.01)
+    assert np.all(np.abs(filtered[-1] / plain[-1] - 1.0) < 0.02)
+    assert not np.array_equal(filtered, plain)
+
+
 def test_convergence_independent_of_sample_time():
     """Sample time 1e-3 vs 5e-4 on the same excitation: final estimates within 1 %."""
     finals = []
@@ -298,6 +314,7 @@ def test_telemetry_names_the_estimate(record_1ms):
     ({'sigma_0_max': -1.0}, 'sigma_0_max'), ({'sigma_b_max': math.nan}, 'sigma_b_max'),
     ({'force_max': 0.0}, 'force_max'), ({'stroke_rate_max': -1.0}, 'stroke_rate_max'),
     ({'stroke_accel_max': math.inf}, 'stroke_accel_max'), ({'epsilon_max': 0.0}, 'epsilon_max'),
+    ({'regression_filter': -0.01}, 'regression_filter'),
 ])
 def test_constructor_validation(kwargs, name):
     """Each bad parameter raises ConfigError naming it."""

@@ -41,6 +41,15 @@ Safeguards the paper leaves implicit (all documented parameters):
   because the observer (9) depends on the estimate of s0 a0; see the README for numbers.
 * ``voltage_lag`` (0 = off): the rate (1/s) of a first-order filter applied to the measured
   voltage before it enters the regressor, for dampers whose coil current lags the command.
+* ``regression_filter`` (0 = off): the time constant tau (s) of one first-order low-pass
+  F = e^(-dt/tau) applied alike to the regressor phi_M and to its target (f - sigma_2 x' with
+  ``known_s0a0``, f without), the law (12)-(13) adapting on the filtered error
+  theta^T F[phi_M] - F[target]. theta is constant, so the filtered model holds with the same
+  theta: the filter costs no bias. It keeps out of the law the noise of a stroke rate that
+  is estimated (the state observer's, :mod:`observer`): noise in a regressor biases a
+  gradient or least-squares law (errors in variables), the more the larger its share of the
+  regressor's power, and the filter removes the share above its corner. The published f_hat
+  and epsilon, and the observer (9), stay unfiltered.
 * Non-finite samples, and implausible ones (|f| > force_max, |x'| > stroke_rate_max, or x'
   jumping from the last accepted sample faster than stroke_accel_max), are rejected (counted
   in ``rejected``, the gated ones also in ``force_gated``, ``stroke_rate_gated``): the last
@@ -134,14 +143,17 @@ class DamperEstimate:
 # Layout of the identifier's state vector: theta_s, Gamma_s (row-major), z_hat, the filtered
 # voltage, the last accepted stroke rate, the rejected and accepted sample counts, the samples
 # rejected since the last accepted one, the samples rejected by the force and the stroke-rate
-# gates, the estimate at the last accepted sample in the order of ESTIMATE_FIELDS, then the
-# scratch of one update, which holds nothing between samples: the next theta_s and Gamma_s
-# (kept apart until the update is known finite), phi_s (then the normalised a) and Gamma a.
+# gates, the filtered regressor phi_M and target of ``regression_filter``, the estimate at the
+# last accepted sample in the order of ESTIMATE_FIELDS, then the scratch of one update, which
+# holds nothing between samples: the next theta_s and Gamma_s (kept apart until the update is
+# known finite), phi_s (then the normalised a), Gamma a, and the next filtered regressor and
+# target.
 (_THETA_S, _GAMMA_S, _Z_HAT, _VOLTAGE, _LAST_RATE, _REJECTED, _SAMPLES, _GAP, _FORCE_GATED,
- _RATE_GATED, _ESTIMATE) = (0, 5, 30, 31, 32, 33, 34, 35, 36, 37, 38)
+ _RATE_GATED, _FILTERED, _ESTIMATE) = (0, 5, 30, 31, 32, 33, 34, 35, 36, 37, 38, 44)
 _THETA_NEXT = _ESTIMATE + len(ESTIMATE_FIELDS)
 _GAMMA_NEXT, _PHI_S, _GAIN_PHI = _THETA_NEXT + 5, _THETA_NEXT + 30, _THETA_NEXT + 35
-_STATE_SIZE = _GAIN_PHI + 5
+_FILTERED_NEXT = _GAIN_PHI + 5
+_STATE_SIZE = _FILTERED_NEXT + 6
 (_EST_SIGMA_A, _EST_SIGMA_0, _EST_SIGMA_1, _EST_S0A0, _EST_SIGMA_B, _EST_Z_HAT, _EST_F_HAT,
  _EST_EPSILON, _EST_TRACE) = (ESTIMATE_FIELDS.index(name) for name in (
      'sigma_a', 'sigma_0', 'sigma_1', 'sigma_0_a_0', 'sigma_b', 'z_hat', 'f_hat', 'epsilon',
@@ -149,8 +161,8 @@ _STATE_SIZE = _GAIN_PHI + 5
 # Layout of the parameter vector (0 stands for an option that is off).
 (_SCALE, _SIGMA_2, _RHO, _ALPHA, _INFO, _DT, _TRACE_MAX, _OBSERVER_GAIN, _SIGMA_1_MIN,
  _SIGMA_1_MAX, _S0A0_MIN, _KNOWN_S0A0, _VOLTAGE_LAG, _LAG_DECAY, _SIGMA_A_MAX, _SIGMA_0_MAX,
- _SIGMA_B_MAX, _S0A0_MAX, _FORCE_MAX, _STROKE_RATE_MAX, _STROKE_ACCEL_MAX, _EPSILON_MAX) = (
-    0, *range(5, 26))
+ _SIGMA_B_MAX, _S0A0_MAX, _FORCE_MAX, _STROKE_RATE_MAX, _STROKE_ACCEL_MAX, _EPSILON_MAX,
+ _REGRESSION_DECAY) = (0, *range(5, 27))
 
 
 @kernel(inline='always')
@@ -325,8 +337,8 @@ def identifier_update(state, p, sample):
     |x'_k| <= stroke_rate_max and |x'_k - x'_last| <= stroke_accel_max (t_k - t_last) (last:
     the last accepted sample), or one whose update overflows, is rejected: the estimate is
     held and the rejection counted; the observer (9) then spans the gap from the last accepted
-    sample to the next one. The output error the law (12) sees is clipped to
-    +-epsilon_max, which bounds the step one sample can make.
+    sample to the next one. The output error the law (12) sees (through ``regression_filter``
+    when it is on) is clipped to +-epsilon_max, which bounds the step one sample can make.
     """
     rate = sample[SAMPLE_RATE]
     force = sample[SAMPLE_FORCE]
@@ -357,11 +369,25 @@ def identifier_update(state, p, sample):
     if p[_KNOWN_S0A0] > 0.0:
         f_hat += p[_SIGMA_2] * rate
     eps = f_hat - force                                               # (8)
+    adapted_eps = eps
+    decay = p[_REGRESSION_DECAY]
+    if decay > 0.0:
+        # the law (12)-(13) sees the regressor and its target f - s2 x' (f without known_s0a0)
+        # through the same low-pass: theta^T phi = target holds for the filtered signals too
+        target = force - p[_SIGMA_2] * rate if p[_KNOWN_S0A0] > 0.0 else force
+        target = decay * state[_FILTERED + 5] + (1.0 - decay) * target
+        state[_FILTERED_NEXT + 5] = target
+        adapted_eps = -target
+        for i in range(5):
+            value = decay * state[_FILTERED + i] + (1.0 - decay) * state[_PHI_S + i]
+            state[_FILTERED_NEXT + i] = value
+            state[_PHI_S + i] = value
+            adapted_eps += state[_THETA_S + i] / p[_SCALE + i] * value
     for i in range(5):
         state[_THETA_NEXT + i] = state[_THETA_S + i]
         state[_PHI_S + i] /= p[_SCALE + i]
-    trace = _adapt(state, min(max(eps, -eps_max), eps_max), p[_RHO], p[_ALPHA], p[_INFO],
-                   p[_DT], p[_TRACE_MAX])
+    trace = _adapt(state, min(max(adapted_eps, -eps_max), eps_max), p[_RHO], p[_ALPHA],
+                   p[_INFO], p[_DT], p[_TRACE_MAX])
     _project(state, _THETA_NEXT, p)
     if not (np.isfinite(f_hat) and np.isfinite(eps) and np.isfinite(z_hat)
             and all_finite(state, _THETA_NEXT, _THETA_NEXT + 5)
@@ -371,6 +397,9 @@ def identifier_update(state, p, sample):
     for i in range(30):
         state[_THETA_S + i] = state[_THETA_NEXT + i]          # theta_s and Gamma_s
     state[_Z_HAT] = z_hat
+    if decay > 0.0:
+        for i in range(6):
+            state[_FILTERED + i] = state[_FILTERED_NEXT + i]
     _publish_estimate(state, p, f_hat, eps, trace)
     state[_LAST_RATE] = rate
     if p[_VOLTAGE_LAG] > 0.0:
@@ -390,7 +419,8 @@ class AdaptiveIdentifier:
     ``rho`` > 0 of (10); ``observer_gain`` L with 0 <= L <= 1/sigma_1_max (9);
     ``sigma_1_min``/``sigma_1_max`` bounds on sigma_1_hat; ``s0a0_min`` lower bound on
     (s0 a0)_hat; ``scale`` regressor scales; ``trace_max`` cap on trace(Gamma_s);
-    ``known_s0a0`` and ``voltage_lag`` as in the module doc; the bounds, gates and error clip
+    ``known_s0a0``, ``voltage_lag`` and ``regression_filter`` (s) as in the module doc; the
+    bounds, gates and error clip
     of :attr:`PARAMETER_HELP`. The defaults are the project's one documented parameter set
     (the identifier node declares them as its ROS parameter defaults).
     """
@@ -426,7 +456,8 @@ class AdaptiveIdentifier:
                  sigma_1_max=1.0e4, s0a0_min=50.0, scale=(1.0e-3, 1.0e-3, 1.0e-4, 0.1, 0.1),
                  trace_max=1.0e6, known_s0a0=600.0, voltage_lag=0.0, sigma_a_max=1.5e6,
                  sigma_0_max=6.0e6, sigma_b_max=5.0e4, s0a0_max=1.2e3, force_max=5.0e4,
-                 stroke_rate_max=2.0, stroke_accel_max=50.0, epsilon_max=500.0):
+                 stroke_rate_max=2.0, stroke_accel_max=50.0, epsilon_max=500.0,
+                 regression_filter=0.0):
         self.dt = check.positive('dt', dt)
         self.sigma_2 = check.non_negative('sigma_2', sigma_2)
         self.scale = check.positive_array('scale', scale, (5,))
@@ -467,12 +498,15 @@ class AdaptiveIdentifier:
         info = (self.lambda_2 * self.dt if self.lambda_1 == 0.0 else
                 self.lambda_2 * (1.0 - alpha) / self.lambda_1)
         lag_decay = math.exp(-voltage_lag * self.dt) if voltage_lag else 0.0
+        self.regression_filter = check.non_negative('regression_filter', regression_filter)
+        regression_decay = (math.exp(-self.dt / self.regression_filter)
+                            if self.regression_filter > 0.0 else 0.0)
         self._params = np.array([
             *self.scale, self.sigma_2, self.rho, alpha, info, self.dt, self.trace_max,
             self.observer_gain, self.sigma_1_min, self.sigma_1_max, self.s0a0_min, known_s0a0,
             voltage_lag, lag_decay, self.sigma_a_max, self.sigma_0_max, self.sigma_b_max,
             self.s0a0_max, self.force_max, self.stroke_rate_max, self.stroke_accel_max,
-            self.epsilon_max])
+            self.epsilon_max, regression_decay])
         self._state = np.zeros(_STATE_SIZE)
         self.reset()
         # load the kernels (from numba's cache) now, not at the first sample of a real-time run
