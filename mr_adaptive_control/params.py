@@ -256,6 +256,10 @@ PARAMETERS = _rows(
           'stroke_bias_drift 0: no offset states)', 0.0, 1e6),
     Param('observer.stroke_bias_drift', 1e-5, 'm/sqrt(s)', 'state observer: random-walk '
           'drift of the stroke offset it estimates', 0.0, 1e3),
+    Param('observer.ground_zeroing', 0.0, 's', 'state observer: the table accelerometer '
+          'reading is taken less its mean over this many seconds after reset, a zero-offset '
+          'calibration that needs the table at rest then (at most excitation.delay; 0: off)',
+          0.0, 3600.0),
     # -- the nominal structure (plant, LQG)
     Param('structure.masses', list(PAPER_MASSES), 'kg', 'floor masses m_i, nominal',
           check=length(len(PAPER_MASSES), positive=True)),

@@ -122,6 +122,15 @@ def test_regression_filter_same_both_ways(options):
     assert not np.array_equal(result.voltage, plain.voltage)
 
 
+@pytest.mark.parametrize('strategy', ['adaptive', 'lqg', 'clipped-optimal'])
+def test_ground_zeroing_same_both_ways(strategy):
+    """The lab filter's table accelerometer zeroing (observer's and LQG's) alike; it acts."""
+    plain = runner.run(*_build(strategy, sensors='lab'), DURATION)
+    plant, controller = _build(strategy, sensors='lab', **{'observer.ground_zeroing': 0.5})
+    result = _assert_same_runs(plant, controller)
+    assert not np.array_equal(result.voltage, plain.voltage)
+
+
 @pytest.mark.parametrize('options', [{'inverse.voltage_filter': 0.02},
                                      {'reference.command_limit': True},
                                      {'reference.anti_windup': True},

@@ -361,3 +361,50 @@ def test_the_offset_states_take_the_sensors_bias_out_of_the_loop():
     assert np.all(peak['with'] < 1.07) and np.all(rms_ratio['with'] < 1.07)
     assert peak['without'][0] > 2.0
     assert 1.5e-5 < offsets[0] < 2.0e-5 and np.all(np.abs(offsets[1:]) < 5e-3)
+
+
+def test_ground_zeroing_takes_the_table_accelerometer_offset_out_of_the_reading():
+    """
+    A table at rest: the x''_g the observer passes on is the reading less its window's mean.
+
+    The default lab levels (0.01 m/s^2 offset, 0.02 noise) over the 1 s of quiet before
+    El Centro: with 0.5 s of zeroing the reading after the window averages within 3e-3 of
+    zero (the window's mean of 500 noisy readings is that good); without, 0.01.
+    """
+    values = lab_values('adaptive')
+    quiet = plant_samples(values, 1000)
+    passed = {}
+    for window in (0.0, 0.5):
+        observer = StateObserver(ShearBuilding(), DT, ground_zeroing=window)
+        readings = [observer.update(Measurement.from_vector(s)).ground_acc for s in quiet]
+        passed[window] = np.array(readings)
+    assert abs(np.mean(passed[0.0][500:]) - 0.01) < 3e-3
+    assert abs(np.mean(passed[0.5][500:])) < 3e-3
+    # the first reading is its own mean, the window's running mean follows
+    assert passed[0.5][0] == 0.0
+    np.testing.assert_allclose(passed[0.0][:500] - passed[0.5][:500],
+                               np.cumsum(passed[0.0][:500]) / np.arange(1, 501), atol=1e-15)
+
+
+def test_ground_zeroing_takes_the_table_bias_out_of_the_adaptive_loop():
+    """
+    Lab set, 20 ms lag, El Centro x5 after 1 s of quiet: at most 1.5 % above the ideal sensors.
+
+    Without the zeroing the table accelerometer's offset, integrated by the reference law's
+    q (16)-(18), raises the floor-2 peak 1.09x (floor-2/3 RMS 1.03-1.04x); zeroed over the
+    quiet second no peak or RMS is above 1.003x, none below 0.95x (seeds 0, 1, 2).
+    """
+    lag = {'inverse.voltage_filter': 0.02}
+    _, ideal, _ = scenario.run_scenario('adaptive', dict(scenario.EL_CENTRO, **lag), 8.0)
+    clean = ideal.metrics()
+    for seed in (0, 1, 2):
+        ratios = {}
+        for window in (0.0, 1.0):
+            values = lab_values('adaptive', **lag, **{'noise.seed': seed,
+                                                      'observer.ground_zeroing': window})
+            metrics = runner.run(*strategies.build('adaptive', values, DT), 8.0).metrics()
+            ratios[window] = np.concatenate((
+                np.array(metrics['peak_abs_accel']) / clean['peak_abs_accel'],
+                np.array(metrics['rms_abs_accel']) / clean['rms_abs_accel']))
+        assert ratios[0.0][1] > 1.05
+        assert np.all(ratios[1.0] < 1.015) and np.all(ratios[1.0] > 0.95)

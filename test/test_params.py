@@ -27,7 +27,7 @@ CORE = {'identifier': (AdaptiveIdentifier, ('dt',)),
         # the lab sensor set's keywords come from sensors and observer.* (builders.build_lqg)
         'lqg': (LQGForceCommand, ('structure', 'dt', 'sensors', 'acceleration_noise_std',
                                   'stroke_noise_std', 'acceleration_bias_drift',
-                                  'stroke_bias_drift')),
+                                  'stroke_bias_drift', 'ground_zeroing')),
         'observer': (StateObserver, ('structure', 'dt'))}
 
 
@@ -48,7 +48,7 @@ def test_the_lqg_laws_lab_filter_defaults_are_the_observers():
     rows = params.prefixed(params.defaults(), 'observer')
     assert keywords['sensors'].default == params.PARAMETERS['sensors'].default
     for name in ('acceleration_noise_std', 'stroke_noise_std', 'acceleration_bias_drift',
-                 'stroke_bias_drift'):
+                 'stroke_bias_drift', 'ground_zeroing'):
         assert keywords[name].default == rows[name], name
 
 

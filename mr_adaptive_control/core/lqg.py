@@ -187,7 +187,8 @@ class LQGForceCommand:
     1-based floors whose displacement and velocity are measured; ``process_noise_std``,
     ``displacement_noise_std``, ``velocity_noise_std``: positive noise standard deviations;
     ``sensors``: 'ideal' (those floors' x and x') or 'lab' (the stroke and the absolute
-    accelerations, with ``acceleration_noise_std`` and ``stroke_noise_std``).
+    accelerations, with ``acceleration_noise_std`` and ``stroke_noise_std``, the offsets'
+    drifts and the table accelerometer zeroing ``ground_zeroing`` of :mod:`observer`).
 
     After construction, ``gain`` is the LQR row K (f_c = -K s), ``kalman_gain`` the L above,
     and ``rejected`` counts non-finite measurements, for which f_c is held and the estimate
@@ -205,7 +206,7 @@ class LQGForceCommand:
                  acceleration_noise_std=DEFAULT_ACCELERATION_NOISE_STD,
                  stroke_noise_std=DEFAULT_STROKE_NOISE_STD,
                  acceleration_bias_drift=DEFAULT_ACCELERATION_BIAS_DRIFT,
-                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT):
+                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT, ground_zeroing=0.0):
         if not isinstance(structure, ShearBuilding):
             raise check.ConfigError(
                 f'structure must be a ShearBuilding, got {type(structure).__name__}')
@@ -248,7 +249,7 @@ class LQGForceCommand:
         else:
             filter_params, self.kalman_gain = lab_filter(
                 structure, self.dt, process_std, acceleration_noise_std, stroke_noise_std,
-                acceleration_bias_drift, stroke_bias_drift)
+                acceleration_bias_drift, stroke_bias_drift, ground_zeroing)
         size = int(filter_params[0])
         # f_c = -K s over the structure's states; the lab filter's offsets have no gain
         self._params = np.concatenate((filter_params, self.gain, np.zeros(size - 2 * n)))

@@ -30,6 +30,14 @@ acceleration, so the offsets are observable; without them a 10 um stroke offset 
 the adaptive loop's floor-1 peak acceleration 1.8x on El Centro x5 (the observer's x1 is
 off by it, and the reference controller acts on x1).
 
+Table accelerometer zeroing (the lab set's filter, when ``ground_zeroing`` > 0): the x''_g
+input is the reading less the mean of the readings over the first ``ground_zeroing`` seconds
+after reset (the running mean while they last), a lab's zero-offset calibration of a table
+at rest. x''_g is an input, not an output: its offset has no state of its own, and a
+constant one drives the model (and the reference controller (16)-(18), which integrates
+x''_g) as a constant ground acceleration would. The table must be at rest over the window
+(the scenario's ``excitation.delay``), else its motion is taken for an offset.
+
 Noise model: independent white accelerations held on every floor over each sample (standing
 for the errors of the measured x''_g and f and of the nominal model), standard deviation
 ``process_noise_std`` (m/s^2), and independent white measurement noise of the given standard
@@ -63,13 +71,16 @@ DEFAULT_ACCELERATION_BIAS_DRIFT = 0.01
 DEFAULT_STROKE_BIAS_DRIFT = 1e-5
 
 # Layout of a filter's state vector: its owner's output (the LQG law's f_c; unused by the
-# observer), the rejected count, the last accepted x''_g and f, whether a sample was accepted
-# since reset, samples rejected since then, then s_hat (N entries) and the scratch of one
-# update, which holds nothing between samples: two N-blocks the prediction and the correction
-# alternate between (s_hat stays untouched until the update is known finite) and a third for
-# the M <= N innovations (N whatever M is, so a filter rebuilt with other outputs still carries
-# the state of the old one).
-OUTPUT, REJECTED, _LAST_GROUND, LAST_FORCE, _STARTED, _MISSED, ESTIMATE = range(7)
+# observer), the rejected count, the last accepted x''_g (zeroed) and f, whether a sample was
+# accepted since reset, samples rejected since then, the sum and the count of the accepted
+# x''_g readings of the zeroing window, this sample's zeroed x''_g (scratch until the sample
+# is accepted), then s_hat (N entries) and the scratch of one update, which holds nothing
+# between samples: two N-blocks the prediction and the correction alternate between (s_hat
+# stays untouched until the update is known finite) and a third for the M <= N innovations
+# (N whatever M is, so a filter rebuilt with other outputs still carries the state of the
+# old one).
+(OUTPUT, REJECTED, _LAST_GROUND, LAST_FORCE, _STARTED, _MISSED, _GROUND_SUM, _GROUND_COUNT,
+ _ZEROED_GROUND, ESTIMATE) = range(10)
 
 
 def state_size(size):
@@ -122,9 +133,12 @@ def output_map(structure, sensors, measured_floors=(1, 2)):
 
 
 def kalman_parameters(structure, dt, sensors, output_std, process_noise_std,
-                      measured_floors=(1, 2), bias_drift=None):
+                      measured_floors=(1, 2), bias_drift=None, ground_zeroing=0.0):
     """
     Return (parameter vector, L) of the filter; ``output_std``: one std per output.
+
+    ``ground_zeroing`` (s, 0: off): the window of the table accelerometer zeroing (module
+    doc), whole samples of ``dt``.
 
     ``bias_drift``, one per output (or None: no bias states), adds a constant-offset state to
     each output whose drift is a random walk of that intensity (output unit per sqrt(s));
@@ -151,18 +165,19 @@ def kalman_parameters(structure, dt, sensors, output_std, process_noise_std,
     gain = np.linalg.solve(innovation, cy @ prior).T
     # the ideal set's sample is checked whole (every entry a controller may read is measured)
     check_all = 1.0 if sensors == 'ideal' else 0.0
-    vector = np.concatenate(((ad.shape[0], len(indices), check_all, 2 * structure.n),
+    window = round(ground_zeroing / dt)
+    vector = np.concatenate(((ad.shape[0], len(indices), check_all, 2 * structure.n, window),
                              ad.ravel(), bf, g0, g1, indices, cy.ravel(), dy, gain.T.ravel()))
     return vector, gain
 
 
 def lab_filter(structure, dt, process_noise_std, acceleration_noise_std, stroke_noise_std,
-               acceleration_bias_drift, stroke_bias_drift):
+               acceleration_bias_drift, stroke_bias_drift, ground_zeroing=0.0):
     """
     Return (parameter vector, L) of the lab set's filter, the observer's and the LQG law's.
 
-    The stds and drifts validated here, named as the keywords; drifts both 0: no offset
-    states (see :func:`kalman_parameters`).
+    The stds, drifts and zeroing window validated here, named as the keywords; drifts both
+    0: no offset states (see :func:`kalman_parameters`).
     """
     process = check.positive('process_noise_std', process_noise_std)
     acceleration = check.positive('acceleration_noise_std', acceleration_noise_std)
@@ -173,9 +188,11 @@ def lab_filter(structure, dt, process_noise_std, acceleration_noise_std, stroke_
         raise check.ConfigError('acceleration_bias_drift and stroke_bias_drift must be both '
                                 f'> 0 (offset states) or both 0, got {drifts[1]!r} and '
                                 f'{drifts[0]!r}')
+    zeroing = check.non_negative('ground_zeroing', ground_zeroing)
     n = structure.n
     return kalman_parameters(structure, dt, 'lab', [stroke] + [acceleration] * n, process,
-                             bias_drift=[drifts[0]] + [drifts[1]] * n if drifts[0] else None)
+                             bias_drift=[drifts[0]] + [drifts[1]] * n if drifts[0] else None,
+                             ground_zeroing=zeroing)
 
 
 @kernel(inline='always')
@@ -184,12 +201,13 @@ def _layout(p):
     Return the offsets (N, M, Ad, bf, g0, g1, indices, Cy, dy, L^T) into the parameters.
 
     Their layout: N states, M outputs, whether the whole sample must be finite, the 2 n
-    states of the structure (the first ones; N - 2 n output offsets follow), Ad (N x N), bf,
+    states of the structure (the first ones; N - 2 n output offsets follow), the samples of
+    the table accelerometer zeroing (0: off), Ad (N x N), bf,
     g0, g1, the M outputs' indices in a sample vector, Cy (M x N), dy (M) and L^T (M x N),
     row-major (L^T is how the design computes L).
     """
     size, outputs = int(p[0]), int(p[1])
-    ad = 4
+    ad = 5
     bf = ad + size * size
     g0 = bf + size
     g1 = g0 + size
@@ -250,6 +268,19 @@ def measured_finite(p, sample):
 
 
 @kernel(inline='always')
+def _zeroed_ground(state, p, ground):
+    """Return x''_g less the zeroing window's running mean (as is with zeroing off)."""
+    window = p[4]
+    if window <= 0.0:
+        return ground
+    total, count = state[_GROUND_SUM], state[_GROUND_COUNT]
+    if count < window:
+        total += ground
+        count += 1.0
+    return ground - total / count
+
+
+@kernel(inline='always')
 def kalman_correct(state, p, sample):
     """
     Predict and correct with the sample at t_k; return the offset of the new estimate.
@@ -265,7 +296,8 @@ def kalman_correct(state, p, sample):
             state[_MISSED] += 1.0
         return -1
     size, outputs, _, _, _, _, indices, cy, dy, kalman_t = _layout(p)
-    ground = sample[SAMPLE_GROUND]
+    ground = _zeroed_ground(state, p, sample[SAMPLE_GROUND])
+    state[_ZEROED_GROUND] = ground
     force = sample[SAMPLE_FORCE]
     prior = ESTIMATE
     if state[_STARTED] > 0.0:
@@ -298,10 +330,13 @@ def kalman_correct(state, p, sample):
 
 @kernel(inline='always')
 def kalman_commit(state, p, estimate, sample):
-    """Make the estimate at ``estimate`` s_hat and remember the sample's inputs."""
+    """Make the estimate at ``estimate`` s_hat; remember the inputs, count the zeroing's."""
     for i in range(int(p[0])):
         state[ESTIMATE + i] = state[estimate + i]
-    state[_LAST_GROUND] = sample[SAMPLE_GROUND]
+    if state[_GROUND_COUNT] < p[4]:
+        state[_GROUND_SUM] += sample[SAMPLE_GROUND]
+        state[_GROUND_COUNT] += 1.0
+    state[_LAST_GROUND] = state[_ZEROED_GROUND]
     state[LAST_FORCE] = sample[SAMPLE_FORCE]
     state[_STARTED] = 1.0
     state[_MISSED] = 0.0
@@ -312,9 +347,9 @@ def observe(state, p, sample, out):
     """
     Filter a lab sample and write it to ``out`` with x, x' and the stroke rate estimated.
 
-    The measured values are copied as they are. Return whether the sample was accepted; a
-    rejected one (see :func:`kalman_correct`; also one whose estimate overflows) is copied
-    with its NaNs, so the controllers downstream reject it too.
+    The measured values are copied as they are, x''_g zeroed (module doc). Return whether the
+    sample was accepted; a rejected one (see :func:`kalman_correct`; also one whose estimate
+    overflows) is copied with its NaNs, so the controllers downstream reject it too.
     """
     for i in range(sample.size):
         out[i] = sample[i]
@@ -326,6 +361,7 @@ def observe(state, p, sample, out):
         state[REJECTED] += 1.0
         return False
     kalman_commit(state, p, estimate, sample)
+    out[SAMPLE_GROUND] = state[_LAST_GROUND]
     n = int(p[3]) // 2
     gamma = parameters_end(p)
     rate = 0.0
@@ -345,7 +381,9 @@ class StateObserver:
     ``process_noise_std`` (m/s^2), ``acceleration_noise_std`` (m/s^2) and
     ``stroke_noise_std`` (m): the filter's noise model, positive; ``acceleration_bias_drift``
     (m/s^2/sqrt(s)) and ``stroke_bias_drift`` (m/sqrt(s)): the random-walk drift of the
-    sensor offsets it estimates (both 0: none, the readings taken as unbiased). ``update``
+    sensor offsets it estimates (both 0: none, the readings taken as unbiased);
+    ``ground_zeroing`` (s, >= 0; 0: off): the window of the table accelerometer zeroing of
+    the module doc. ``update``
     returns the sample as a :class:`Measurement` whose x, xd and stroke_rate are the estimates;
     ``rejected`` counts the samples it could not use (returned with their NaNs).
     """
@@ -354,7 +392,7 @@ class StateObserver:
                  acceleration_noise_std=DEFAULT_ACCELERATION_NOISE_STD,
                  stroke_noise_std=DEFAULT_STROKE_NOISE_STD,
                  acceleration_bias_drift=DEFAULT_ACCELERATION_BIAS_DRIFT,
-                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT):
+                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT, ground_zeroing=0.0):
         if not isinstance(structure, ShearBuilding):
             raise check.ConfigError(
                 f'structure must be a ShearBuilding, got {type(structure).__name__}')
@@ -363,7 +401,7 @@ class StateObserver:
         n = structure.n
         filter_params, self.kalman_gain = lab_filter(
             structure, self.dt, process_noise_std, acceleration_noise_std, stroke_noise_std,
-            acceleration_bias_drift, stroke_bias_drift)
+            acceleration_bias_drift, stroke_bias_drift, ground_zeroing)
         self._params = np.concatenate((filter_params, structure.gamma))
         self._state = np.zeros(state_size(int(filter_params[0])))
         # load the kernel (from numba's cache) now, not at the first sample of a real-time run
