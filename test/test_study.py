@@ -468,3 +468,74 @@ def test_the_tradeoff_study_says_what_the_readme_says(tmp_path):
     stiff = [r for r in adaptive if not r['variant'].startswith('kappa 3e3')]
     assert all(r['J_rms_accel'] < passive['J_rms_accel'] for r in stiff)
     assert all(r['J_rms_drift'] < passive['J_rms_drift'] for r in stiff)
+
+
+_OPTIONS_NOTE = os.path.join(REPO, 'doc', '2026-12-21-noise-options.md')
+_OPTIONS_TABLE = '| options | El Centro ×5: peak, RMS / noise-free; RMS / LQG |'
+#: The note's option rows and the study's variant names of the adaptive loop and of the LQG
+#: law it is compared with (the same voltage lag).
+_OPTIONS = {'`inverse.voltage_filter: 0.02`': ('lag 20 ms', 'lag 20 ms'),
+            'and `identifier.regression_filter: 0.005`': (
+                'lag 20 ms, filter 5 ms', 'lag 20 ms'),
+            '`reference.washout: 30`, `inverse.voltage_filter: 0.005`': (
+                'washout 30, lag 5 ms', 'lag 5 ms')}
+_NOISY = ('noise 1 %', 'noise 3 %', 'lab', 'lab, noise 1 %', 'lab, noise 3 %')
+
+
+def _options_ratios(rows, options, lqg_options, record):
+    """
+    Return the worst (peak, RMS) / noise-free and RMS / LQG's of the adaptive loop.
+
+    Over the floors, seeds and the noisy and lab conditions; noise-free is the adaptive loop's
+    own run with the same options, ideal sensors and no noise.
+    """
+    index = {(r['strategy'], r['variant'], r['record'], r['seed']): r for r in rows}
+    peak = rms = against_lqg = 0.0
+    for condition in _NOISY:
+        for seed in (0, 1, 2):
+            run = index['adaptive', f'adaptive {options}; {condition}', record, seed]
+            clean = index['adaptive', f'adaptive {options}; noise-free', record, seed]
+            lqg = index['lqg', f'lqg {lqg_options}; {condition}', record, seed]
+            for i in (1, 2, 3):
+                peak = max(peak, run[f'measure.peak_accel_{i}'] / clean[f'measure.peak_accel_{i}'])
+                rms = max(rms, run[f'measure.rms_accel_{i}'] / clean[f'measure.rms_accel_{i}'])
+                against_lqg = max(against_lqg, run[f'measure.rms_accel_{i}']
+                                  / lqg[f'measure.rms_accel_{i}'])
+    return peak, rms, against_lqg
+
+
+@pytest.mark.slow
+def test_the_noise_options_study_reproduces_the_note_and_the_readme(tmp_path):
+    """
+    The noise-robustness table of the dated note, the README's numbers of it, what holds.
+
+    With the 20 ms lag and the identifier's regression filter the adaptive loop stays within
+    10 % of noise-free everywhere (without the filter the Kanai-Tajimi floor-1 peak is 1.3x),
+    and below LQG on El Centro, not on Kanai-Tajimi; with the washout and the 5 ms lag it is
+    below LQG everywhere, and not within 10 % on El Centro.
+    """
+    outcome = command.run(load_study('noise_options'), str(tmp_path), workers=2)
+    assert not outcome['failed']
+    with open(_OPTIONS_NOTE) as handle:
+        note = handle.read()
+    section = note[note.index(_OPTIONS_TABLE):]
+    cells = re.findall(r'^\| (.+?) \| ([\d.]+), ([\d.]+); ([\d.]+) \| ([\d.]+), ([\d.]+); '
+                       r'([\d.]+) \|$', section[:section.index('\n\n')], re.M)
+    assert [label for label, *_ in cells] == list(_OPTIONS)
+    measured = []
+    for label, *values in cells:
+        options, lqg_options = _OPTIONS[label]
+        ratios = [f'{v:.3f}' for record in ('El Centro x5', 'Kanai-Tajimi')
+                  for v in _options_ratios(outcome['rows'], options, lqg_options, record)]
+        print(label, ratios)
+        assert values == ratios, label
+        measured.append(ratios)
+    lagged, filtered, washed = measured
+    readme = _readme_from('The lab set (`--sensors lab`')
+    readme = readme[:readme.index('\n\n')]
+    within = max(filtered[:2] + filtered[3:5], key=float)
+    for value in (within, lagged[3], filtered[2], filtered[5], washed[2], washed[5], washed[0]):
+        assert value in readme, value
+    assert float(lagged[3]) > 1.2 and float(within) < 1.10
+    assert float(filtered[2]) < 1.0 < float(filtered[5])
+    assert float(washed[2]) < 1.0 and float(washed[5]) < 1.0 and float(washed[0]) > 1.10
