@@ -99,10 +99,15 @@ def build_lqg(values, dt):
     """Return (LQGForceCommand, ClippedOptimalController or None)."""
     # here, not at the top: core.lqg loads scipy, which only the LQG node needs at start-up
     from mr_adaptive_control.core.lqg import ClippedOptimalController, LQGForceCommand
+    from mr_adaptive_control.core.observer import LAB_FILTER_KEYWORDS
+    if values['observe_ideal_sensors'] and values['sensors'] == 'ideal':
+        raise ConfigError('observe_ideal_sensors is for the fully adaptive loop: the LQG law '
+                          'filters the ideal sensors itself')
     keywords = params.prefixed(values, 'lqg')
     if values['sensors'] == 'lab':
         # the lab set's filter is the state observer's (core.lqg)
-        keywords.update(params.prefixed(values, 'observer'), sensors='lab')
+        observer = params.prefixed(values, 'observer')
+        keywords.update({name: observer[name] for name in LAB_FILTER_KEYWORDS}, sensors='lab')
     with named('lqg'):
         command = LQGForceCommand(nominal_structure(values), dt, **keywords)
     clipped = None
@@ -112,13 +117,18 @@ def build_lqg(values, dt):
 
 
 def build_observer(values, dt):
-    """Return the StateObserver of the lab sensor set, or None with the ideal set."""
-    if values['sensors'] != 'lab':
+    """
+    Return the StateObserver the identifier, reference and inverse read through, or None.
+
+    One of the lab sensor set, or of the ideal set with ``observe_ideal_sensors``; None with
+    the ideal set's readings as they are.
+    """
+    if values['sensors'] != 'lab' and not values['observe_ideal_sensors']:
         return None
-    # here, not at the top: core.observer loads scipy, which only the lab set needs
+    # here, not at the top: core.observer loads scipy, which only an observer needs
     from mr_adaptive_control.core.observer import StateObserver
     with named('observer'):
-        return StateObserver(nominal_structure(values), dt,
+        return StateObserver(nominal_structure(values), dt, sensors=values['sensors'],
                              **params.prefixed(values, 'observer'))
 
 

@@ -243,7 +243,12 @@ PARAMETERS = _rows(
           "rate measured, the paper's) or lab (accelerometers, stroke, load cell: the plant "
           'publishes those only, lab.*; the controllers estimate the rest, observer.*)',
           check=one_of('ideal', 'lab')),
-    # -- the state observer of the lab sensor set (core.observer)
+    Param('observe_ideal_sensors', False, '', "with sensors: ideal, the identifier, reference "
+          "and inverse read the state observer's estimates of x, x' and the stroke rate, "
+          "filtered from every floor's measured x and x' (observer.displacement_noise_std, "
+          "observer.velocity_noise_std), not the readings (false: the paper's); the fully "
+          'adaptive loop only (the LQG law filters the sensors itself)'),
+    # -- the state observer of the lab sensor set, or of the ideal one (core.observer)
     Param('observer.process_noise_std', 0.3, 'm/s^2', 'state observer: white acceleration '
           'of each floor (standard deviation); the LQG filter uses it with sensors: lab',
           1e-12, 1e6),
@@ -251,6 +256,11 @@ PARAMETERS = _rows(
           'noise (standard deviation)', 1e-12, 1e6),
     Param('observer.stroke_noise_std', 5e-6, 'm', 'state observer: stroke noise (standard '
           'deviation)', 1e-15, 1e3),
+    Param('observer.displacement_noise_std', 1e-4, 'm', 'state observer of the ideal set: '
+          'floor displacement noise (standard deviation; about 3 % of the El Centro x5 peaks)',
+          1e-15, 1e3),
+    Param('observer.velocity_noise_std', 3e-3, 'm/s', 'state observer of the ideal set: floor '
+          'velocity noise (standard deviation)', 1e-15, 1e3),
     Param('observer.acceleration_bias_drift', 0.01, 'm/s^2/sqrt(s)', 'state observer: '
           'random-walk drift of each accelerometer offset it estimates (0, with '
           'stroke_bias_drift 0: no offset states)', 0.0, 1e6),
@@ -500,8 +510,8 @@ def _prefixed(prefix):
     return tuple(name for name in PARAMETERS if name.startswith(prefix + '.'))
 
 
-# the sensor set and, for the lab set, the observer (on the nominal structure)
-_OBSERVER = ('sensors',) + _prefixed('observer')
+# the sensor set and the observer (the lab set's, or the ideal set's; on the nominal structure)
+_OBSERVER = ('sensors', 'observe_ideal_sensors') + _prefixed('observer')
 _OBSERVED = _OBSERVER + _STRUCTURE[:4]
 
 _PLANT_ONLY = ('damper.model', 'mismatch.mass', 'mismatch.damping', 'mismatch.stiffness',
@@ -629,6 +639,6 @@ README_TABLE = _EVERY_NODE + ('max_stamp_jump',) + _STRUCTURE + _PLANT_ONLY + (
     'voltage_law', 'voltage', 'nodes')
 #: doc/parameters.md's table: the algorithms' rows, then the recorder's and the replay's.
 ALGORITHM_TABLE = (_prefixed('identifier') + _prefixed('reference') + _prefixed('inverse')
-                   + _prefixed('lqg') + _prefixed('observer')
+                   + _prefixed('lqg') + ('observe_ideal_sensors',) + _prefixed('observer')
                    + tuple(name for name in dict.fromkeys(NODES['recorder'] + NODES['replay'])
                            if name != 'sample_reliability'))

@@ -87,6 +87,7 @@ def build(strategy, values, dt, record=None):
         force_law = builders.build_reference(values, dt)
     loop = InverseControlLoop(force_law, identifier, inverse)
     observer = builders.build_observer(values, dt)
-    # with the lab sensor set the identifier, reference and inverse read the observer's
-    # estimates, as their nodes do (the LQG law filters the lab's sensors itself)
+    # with the lab sensor set (or observe_ideal_sensors) the identifier, reference and inverse
+    # read the observer's estimates, as their nodes do (the LQG law filters the lab's sensors
+    # itself)
     return plant, loop if observer is None else ObservedController(observer, loop)

@@ -148,6 +148,14 @@ def test_damper_limits_of_the_reference_same_both_ways(options):
     _assert_same_runs(*_build('adaptive', **options))
 
 
+def test_the_ideal_sets_observer_same_both_ways():
+    """observe_ideal_sensors: the loop reads the noisy ideal set through the observer alike."""
+    noisy = {'noise.x': 1e-4, 'noise.xd': 3e-3, 'noise.force': 7.0}
+    result = _assert_same_runs(*_build('adaptive', observe_ideal_sensors=True, **noisy))
+    plain = _assert_same_runs(*_build('adaptive', **noisy))
+    assert not np.array_equal(result.voltage, plain.voltage)
+
+
 @pytest.mark.parametrize('strategy', ['lqg', 'clipped-optimal'])
 def test_damper_between_floors_and_nominal_mismatch_same_both_ways(strategy):
     """The damper between floors 1 and 2 and an LQG on a stiffer nominal: both loops agree."""

@@ -48,10 +48,13 @@ def _offline(strategy, params):
     ('adaptive', False, {'reference.command_limit': True, 'reference.anti_windup': True,
                          'inverse.voltage_filter': 0.02}),
     ('adaptive', False, {'sensors': 'lab'}), ('lqg', True, {'sensors': 'lab'}),
-    ('clipped-optimal', False, {'sensors': 'lab'})])
+    ('clipped-optimal', False, {'sensors': 'lab'}),
+    ('adaptive', False, {'observe_ideal_sensors': True}),
+    ('adaptive', True, {'observe_ideal_sensors': True})])
 def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
     """
-    Also with sensor_bundle, the reference's damper limits and the voltage lag, the lab set.
+    Also with sensor_bundle, the reference's damper limits and the voltage lag, the lab set,
+    the ideal set read through the observer (observe_ideal_sensors).
 
     With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
     limits the reference controller reads /damper/estimate too. With the lab set the topics

@@ -408,3 +408,37 @@ def test_ground_zeroing_takes_the_table_bias_out_of_the_adaptive_loop():
                 np.array(metrics['rms_abs_accel']) / clean['rms_abs_accel']))
         assert ratios[0.0][1] > 1.05
         assert np.all(ratios[1.0] < 1.015) and np.all(ratios[1.0] > 0.95)
+
+
+#: The options with which the adaptive loop is below LQG on both records (doc note
+#: 2026-12-21-noise-options.md): the washout, a 5 ms lag, the inverse's dead band 100 N/V and
+#: the z-observer gains of (9) at their bound.
+BELOW_LQG = {'reference.washout': 30.0, 'inverse.voltage_filter': 0.005, 'inverse.delta': 100.0,
+             'identifier.observer_gain': 1e-4, 'inverse.observer_gain': 1e-4}
+
+
+def _el_centro_peaks(noise, seed, **options):
+    """Peak absolute floor accelerations of the adaptive loop, El Centro x5 (m/s^2)."""
+    values = dict(scenario.scenario_overrides(noise=noise, seed=seed), **BELOW_LQG, **options)
+    return np.array(scenario.run_scenario('adaptive', values)[2]['peak_abs_accel'])
+
+
+def test_the_ideal_sets_observer_keeps_the_noisy_loop_near_noise_free():
+    """
+    observe_ideal_sensors: the loop within 3 % of noise-free where the readings give 1.18x.
+
+    El Centro x5, 3 % noise, seed 7, the options above: the noisy stroke rate random-walks the
+    identifier's z observer (9) early in the run and the floor-1 peak is 1.183x noise-free;
+    read through the observer, 1.027x. Noise-free the observer moves the peaks by < 1 %.
+    """
+    readings = _el_centro_peaks(0.03, 7) / _el_centro_peaks(0.0, 0)
+    clean = _el_centro_peaks(0.0, 0, observe_ideal_sensors=True)
+    observed = _el_centro_peaks(0.03, 7, observe_ideal_sensors=True) / clean
+    assert readings[0] > 1.15 and np.max(observed) < 1.05
+    np.testing.assert_allclose(clean, _el_centro_peaks(0.0, 0), rtol=0.01)
+
+
+def test_the_ideal_sets_observer_is_refused_by_the_lqg_law():
+    values = strategies.scenario_values('lqg', observe_ideal_sensors=True)
+    with pytest.raises(ConfigError, match='observe_ideal_sensors is for the fully adaptive loop'):
+        builders.build_lqg(values, DT)

@@ -28,7 +28,7 @@ CORE = {'identifier': (AdaptiveIdentifier, ('dt',)),
         'lqg': (LQGForceCommand, ('structure', 'dt', 'sensors', 'acceleration_noise_std',
                                   'stroke_noise_std', 'acceleration_bias_drift',
                                   'stroke_bias_drift', 'ground_zeroing')),
-        'observer': (StateObserver, ('structure', 'dt'))}
+        'observer': (StateObserver, ('structure', 'dt', 'sensors'))}
 
 
 @pytest.mark.parametrize('prefix', sorted(CORE))

@@ -1,10 +1,12 @@
 # Noise robustness against LQG (mrac study config/studies/noise_options.yaml): the adaptive
 # loop with the options that keep it near its noise-free response (inverse.voltage_filter,
-# identifier.regression_filter) or below LQG + inverse (reference.washout), under sensor noise
-# of 1 % and 3 % of each signal's passive-off peak, the lab sensor set and both; LQG + inverse
-# with the same voltage lags. Every run zeroes the lab's table accelerometer over the quiet
-# first second (observer.ground_zeroing). Variant names: "<strategy> <options>; <sensors>".
-# The ratios the README gives: test/test_study.py; doc/2026-12-21-noise-options.md.
+# identifier.regression_filter, inverse.delta with the z-observer gains of (9)) or below LQG +
+# inverse (reference.washout), under sensor noise of 1 % and 3 % of each signal's passive-off
+# peak, the lab sensor set and both; LQG + inverse with the same voltage lag, dead band and
+# gains (its identifier and inverse are the adaptive loop's). Every run zeroes the lab's table
+# accelerometer over the quiet first second (observer.ground_zeroing). Variant names:
+# "<strategy> <options>; <sensors>". The ratios: test/test_study.py,
+# doc/2026-12-21-noise-options.md.
 title: noise options
 records:
   - {source: el-centro, name: El Centro x5, time_scale: 5.0}
@@ -34,6 +36,12 @@ variants:
   adaptive washout 30, lag 5 ms; lab: {reference.washout: 30.0, inverse.voltage_filter: 0.005, sensors: lab, strategies: [adaptive]}
   adaptive washout 30, lag 5 ms; lab, noise 1 %: {reference.washout: 30.0, inverse.voltage_filter: 0.005, sensors: lab, noise: 0.01, strategies: [adaptive]}
   adaptive washout 30, lag 5 ms; lab, noise 3 %: {reference.washout: 30.0, inverse.voltage_filter: 0.005, sensors: lab, noise: 0.03, strategies: [adaptive]}
+  adaptive washout 30, lag 5 ms, delta 100, L 1e-4; noise-free: {reference.washout: 30.0, inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, strategies: [adaptive]}
+  adaptive washout 30, lag 5 ms, delta 100, L 1e-4; noise 1 %: {reference.washout: 30.0, inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, noise: 0.01, strategies: [adaptive]}
+  adaptive washout 30, lag 5 ms, delta 100, L 1e-4; noise 3 %: {reference.washout: 30.0, inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, noise: 0.03, strategies: [adaptive]}
+  adaptive washout 30, lag 5 ms, delta 100, L 1e-4; lab: {reference.washout: 30.0, inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, strategies: [adaptive]}
+  adaptive washout 30, lag 5 ms, delta 100, L 1e-4; lab, noise 1 %: {reference.washout: 30.0, inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, noise: 0.01, strategies: [adaptive]}
+  adaptive washout 30, lag 5 ms, delta 100, L 1e-4; lab, noise 3 %: {reference.washout: 30.0, inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, noise: 0.03, strategies: [adaptive]}
   lqg lag 20 ms; noise-free: {inverse.voltage_filter: 0.02, strategies: [lqg]}
   lqg lag 20 ms; noise 1 %: {inverse.voltage_filter: 0.02, noise: 0.01, strategies: [lqg]}
   lqg lag 20 ms; noise 3 %: {inverse.voltage_filter: 0.02, noise: 0.03, strategies: [lqg]}
@@ -46,5 +54,11 @@ variants:
   lqg lag 5 ms; lab: {inverse.voltage_filter: 0.005, sensors: lab, strategies: [lqg]}
   lqg lag 5 ms; lab, noise 1 %: {inverse.voltage_filter: 0.005, sensors: lab, noise: 0.01, strategies: [lqg]}
   lqg lag 5 ms; lab, noise 3 %: {inverse.voltage_filter: 0.005, sensors: lab, noise: 0.03, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4; noise-free: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4; noise 1 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, noise: 0.01, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4; noise 3 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, noise: 0.03, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4; lab: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4; lab, noise 1 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, noise: 0.01, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4; lab, noise 3 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, noise: 0.03, strategies: [lqg]}
 seeds: [0, 1, 2]
 out: out/noise_options

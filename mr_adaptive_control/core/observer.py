@@ -6,7 +6,11 @@ stroke (a displacement transducer), the damper force (a load cell) and the table
 the floor displacements and velocities and the stroke rate are not measured. The plant's lab
 sensor set (:class:`LabSensors`) gives only those, the others as NaN; :class:`StateObserver`
 estimates x, x' and the stroke rate -gamma^T x' from them, so the identifier (8)-(13), the
-reference controller (26) and the inverse (14) run unchanged on the estimated sample.
+reference controller (26) and the inverse (14) run unchanged on the estimated sample. With
+the ideal set (``sensors='ideal'``) it filters the measured x and x' of every floor instead:
+noisy readings of the stroke rate otherwise drive the identifier's z observer (9), which
+integrates them into a random walk while the stroke moves less than the noise, and the
+inverse then divides f_c by a voltage gain that is mostly noise.
 
 Filter (the LQG baseline's, :mod:`lqg`, which uses this design and kernel with the ideal or
 the lab output map). Model: the exact zero-order-hold discretisation of eq. (15) on the
@@ -66,6 +70,13 @@ SENSOR_SETS = ('ideal', 'lab')
 #: the observer's and, with the lab set, the LQG law's.
 DEFAULT_ACCELERATION_NOISE_STD = 0.02
 DEFAULT_STROKE_NOISE_STD = 5e-6
+#: Default displacement and velocity noise standard deviations of the ideal set's observer
+#: (m, m/s): about 3 % of the El Centro x5 peaks of floor 1.
+DEFAULT_DISPLACEMENT_NOISE_STD = 1e-4
+DEFAULT_VELOCITY_NOISE_STD = 3e-3
+#: The keywords of the lab filter (:func:`lab_filter`), the observer's and the LQG law's.
+LAB_FILTER_KEYWORDS = ('process_noise_std', 'acceleration_noise_std', 'stroke_noise_std',
+                       'acceleration_bias_drift', 'stroke_bias_drift', 'ground_zeroing')
 #: Default drift intensities of the lab filter's sensor offsets (m/s^2 and m per sqrt(s)).
 DEFAULT_ACCELERATION_BIAS_DRIFT = 0.01
 DEFAULT_STROKE_BIAS_DRIFT = 1e-5
@@ -375,33 +386,50 @@ def observe(state, p, sample, out):
 
 class StateObserver:
     """
-    Estimates x, x' and the stroke rate from a lab's sensors; see the module docstring.
+    Estimates x, x' and the stroke rate from a sensor set; see the module docstring.
 
     ``structure``: the controllers' nominal ShearBuilding; ``dt``: sample time (s);
-    ``process_noise_std`` (m/s^2), ``acceleration_noise_std`` (m/s^2) and
-    ``stroke_noise_std`` (m): the filter's noise model, positive; ``acceleration_bias_drift``
-    (m/s^2/sqrt(s)) and ``stroke_bias_drift`` (m/sqrt(s)): the random-walk drift of the
-    sensor offsets it estimates (both 0: none, the readings taken as unbiased);
-    ``ground_zeroing`` (s, >= 0; 0: off): the window of the table accelerometer zeroing of
-    the module doc. ``update``
-    returns the sample as a :class:`Measurement` whose x, xd and stroke_rate are the estimates;
-    ``rejected`` counts the samples it could not use (returned with their NaNs).
+    ``sensors``: 'lab' (the lab filter) or 'ideal' (the filter of the ideal output map on
+    every floor's x and x', with ``displacement_noise_std`` (m) and ``velocity_noise_std``
+    (m/s); no offset states: the ideal set has no bias); ``process_noise_std`` (m/s^2),
+    ``acceleration_noise_std`` (m/s^2) and ``stroke_noise_std`` (m): the lab filter's noise
+    model, positive; ``acceleration_bias_drift`` (m/s^2/sqrt(s)) and ``stroke_bias_drift``
+    (m/sqrt(s)): the random-walk drift of the sensor offsets it estimates (both 0: none, the
+    readings taken as unbiased); ``ground_zeroing`` (s, >= 0; 0: off): the window of the
+    table accelerometer zeroing of the module doc. ``update`` returns the sample as a
+    :class:`Measurement` whose x, xd and stroke_rate are the estimates; ``rejected`` counts
+    the samples it could not use (returned with their NaNs).
     """
 
     def __init__(self, structure, dt=1e-3, process_noise_std=0.3,
                  acceleration_noise_std=DEFAULT_ACCELERATION_NOISE_STD,
                  stroke_noise_std=DEFAULT_STROKE_NOISE_STD,
+                 displacement_noise_std=DEFAULT_DISPLACEMENT_NOISE_STD,
+                 velocity_noise_std=DEFAULT_VELOCITY_NOISE_STD,
                  acceleration_bias_drift=DEFAULT_ACCELERATION_BIAS_DRIFT,
-                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT, ground_zeroing=0.0):
+                 stroke_bias_drift=DEFAULT_STROKE_BIAS_DRIFT, ground_zeroing=0.0,
+                 sensors='lab'):
         if not isinstance(structure, ShearBuilding):
             raise check.ConfigError(
                 f'structure must be a ShearBuilding, got {type(structure).__name__}')
         self.structure = structure
         self.dt = check.positive('dt', dt)
         n = structure.n
-        filter_params, self.kalman_gain = lab_filter(
-            structure, self.dt, process_noise_std, acceleration_noise_std, stroke_noise_std,
-            acceleration_bias_drift, stroke_bias_drift, ground_zeroing)
+        if sensors == 'lab':
+            filter_params, self.kalman_gain = lab_filter(
+                structure, self.dt, process_noise_std, acceleration_noise_std,
+                stroke_noise_std, acceleration_bias_drift, stroke_bias_drift, ground_zeroing)
+        elif sensors == 'ideal':
+            filter_params, self.kalman_gain = kalman_parameters(
+                structure, self.dt, 'ideal',
+                [check.positive('displacement_noise_std', displacement_noise_std)] * n
+                + [check.positive('velocity_noise_std', velocity_noise_std)] * n,
+                check.positive('process_noise_std', process_noise_std),
+                measured_floors=range(1, n + 1),
+                ground_zeroing=check.non_negative('ground_zeroing', ground_zeroing))
+        else:
+            raise check.ConfigError(f'sensors must be one of {", ".join(SENSOR_SETS)}, '
+                                    f'got {sensors!r}')
         self._params = np.concatenate((filter_params, structure.gamma))
         self._state = np.zeros(state_size(int(filter_params[0])))
         # load the kernel (from numba's cache) now, not at the first sample of a real-time run

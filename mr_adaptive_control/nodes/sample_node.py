@@ -124,7 +124,8 @@ class SampleNode(ManagedNode):
     Sensors: with ``sensors: lab`` the node reads all five sensor topics of the lab set (the
     stroke only on ``/structure/state``) and, if ``OBSERVES``, hands ``compute`` the sample
     with x, x' and the stroke rate estimated by the state observer (``core.observer``; reset
-    at each new run), as the offline runner does.
+    at each new run), as the offline runner does; with ``observe_ideal_sensors`` it does the
+    same with the ideal set's five topics.
 
     Lifecycle: configure builds the core objects, the outputs' publishers and the
     subscriptions; activate starts the watchdog and lets samples through (a re-activated node
@@ -209,13 +210,14 @@ class SampleNode(ManagedNode):
         self.core = self.build(self.active_values)
         self.lab = self.active_values.get('sensors') == 'lab'
         self.observer = (builders.build_observer(self.active_values, self.sample_clock.dt)
-                         if self.lab and self.OBSERVES else None)
+                         if self.OBSERVES else None)
         self.outputs = tuple(self.outputs_of(self.active_values))
         for output in self.outputs:
             output.pub = self.publisher_for(output.topic)
         self.voltage_output = self.output(T.VOLTAGE)
+        # an observer reads the whole sample: its inputs (x''_g, f) and every output
         sensors = [] if not self.WANTS_MEASUREMENT else list(
-            T.MEASUREMENT_TOPICS if self.lab else self.SENSORS)
+            T.MEASUREMENT_TOPICS if self.lab or self.observer is not None else self.SENSORS)
         if sensors and T.STRUCTURE_STATE not in sensors:
             sensors.insert(0, T.STRUCTURE_STATE)
         required = [t.name for t in sensors]
@@ -493,10 +495,10 @@ class SampleNode(ManagedNode):
             if meas is None:
                 problem = T.measurement_problem(parts, self.params['sensor_bundle'])
                 return None, f'{problem} at sample {k}: fail-safe'
-            return meas, None
-        meas = T.lab_measurement_from_values(t, parts)
-        if meas is None:
-            return None, f'{T.lab_measurement_problem(parts)} at sample {k}: fail-safe'
+        else:
+            meas = T.lab_measurement_from_values(t, parts)
+            if meas is None:
+                return None, f'{T.lab_measurement_problem(parts)} at sample {k}: fail-safe'
         if self.observer is not None:
             meas = self.observer.update(meas)
             if not meas.is_finite():
