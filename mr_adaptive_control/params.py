@@ -243,7 +243,7 @@ PARAMETERS = _rows(
           "rate measured, the paper's) or lab (accelerometers, stroke, load cell: the plant "
           'publishes those only, lab.*; the controllers estimate the rest, observer.*)',
           check=one_of('ideal', 'lab')),
-    Param('observe_ideal_sensors', False, '', "with sensors: ideal, the identifier, reference "
+    Param('observe_ideal_sensors', False, '', 'with sensors: ideal, the identifier, reference '
           "and inverse read the state observer's estimates of x, x' and the stroke rate, "
           "filtered from every floor's measured x and x' (observer.displacement_noise_std, "
           "observer.velocity_noise_std), not the readings (false: the paper's); the fully "

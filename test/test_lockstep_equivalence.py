@@ -53,8 +53,9 @@ def _offline(strategy, params):
     ('adaptive', True, {'observe_ideal_sensors': True})])
 def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
     """
-    Also with sensor_bundle, the reference's damper limits and the voltage lag, the lab set,
-    the ideal set read through the observer (observe_ideal_sensors).
+    Also with sensor_bundle, the reference's limits, the voltage lag, the lab set, the observer.
+
+    The observer: the ideal set read through it (observe_ideal_sensors).
 
     With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
     limits the reference controller reads /damper/estimate too. With the lab set the topics
