@@ -419,7 +419,7 @@ BELOW_LQG = {'reference.washout': 30.0, 'inverse.voltage_filter': 0.005, 'invers
 
 def _el_centro_peaks(noise, seed, **options):
     """Peak absolute floor accelerations of the adaptive loop, El Centro x5 (m/s^2)."""
-    values = dict(scenario.scenario_overrides(noise=noise, seed=seed), **BELOW_LQG, **options)
+    values = {**scenario.scenario_overrides(noise=noise, seed=seed), **BELOW_LQG, **options}
     return np.array(scenario.run_scenario('adaptive', values)[2]['peak_abs_accel'])
 
 
@@ -436,6 +436,23 @@ def test_the_ideal_sets_observer_keeps_the_noisy_loop_near_noise_free():
     observed = _el_centro_peaks(0.03, 7, observe_ideal_sensors=True) / clean
     assert readings[0] > 1.15 and np.max(observed) < 1.05
     np.testing.assert_allclose(clean, _el_centro_peaks(0.0, 0), rtol=0.01)
+
+
+def test_the_observer_needs_the_dead_band_and_the_z_observer_gains():
+    """
+    Observed, but with the inverse's dead band 10 N/V and no force injection in (9): 1.12x.
+
+    El Centro x5, 3 % noise, seed 5, the washout and the 5 ms lag: the floor-1 peak is 1.121x
+    noise-free; with the dead band 100 N/V and the gains 1e-4 m/(N s), within 10 %.
+    """
+    defaults = params.defaults()
+    paper = {name: defaults[name] for name in ('inverse.delta', 'identifier.observer_gain',
+                                               'inverse.observer_gain')}
+    clean = _el_centro_peaks(0.0, 0, observe_ideal_sensors=True, **paper)
+    noisy = _el_centro_peaks(0.03, 5, observe_ideal_sensors=True, **paper) / clean
+    assert noisy[0] > 1.10
+    clean = _el_centro_peaks(0.0, 0, observe_ideal_sensors=True)
+    assert np.max(_el_centro_peaks(0.03, 5, observe_ideal_sensors=True) / clean) < 1.10
 
 
 def test_the_ideal_sets_observer_is_refused_by_the_lqg_law():

@@ -478,7 +478,10 @@ _OPTIONS = {'`inverse.voltage_filter: 0.02`': ('lag 20 ms', 'lag 20 ms'),
             'and `identifier.regression_filter: 0.005`': (
                 'lag 20 ms, filter 5 ms', 'lag 20 ms'),
             '`reference.washout: 30`, `inverse.voltage_filter: 0.005`': (
-                'washout 30, lag 5 ms', 'lag 5 ms')}
+                'washout 30, lag 5 ms', 'lag 5 ms'),
+            'and `inverse.delta: 100`, `*.observer_gain: 1e-4`, `observe_ideal_sensors`': (
+                'washout 30, lag 5 ms, delta 100, L 1e-4, observed',
+                'lag 5 ms, delta 100, L 1e-4')}
 _NOISY = ('noise 1 %', 'noise 3 %', 'lab', 'lab, noise 1 %', 'lab, noise 3 %')
 
 
@@ -512,7 +515,8 @@ def test_the_noise_options_study_reproduces_the_note_and_the_readme(tmp_path):
     With the 20 ms lag and the identifier's regression filter the adaptive loop stays within
     10 % of noise-free everywhere (without the filter the Kanai-Tajimi floor-1 peak is 1.3x),
     and below LQG on El Centro, not on Kanai-Tajimi; with the washout and the 5 ms lag it is
-    below LQG everywhere, and not within 10 % on El Centro.
+    below LQG everywhere, and not within 10 % on El Centro; with the dead band, the gains of
+    (9) and the ideal set's observer on top, both everywhere.
     """
     outcome = command.run(load_study('noise_options'), str(tmp_path), workers=2)
     assert not outcome['failed']
@@ -530,12 +534,15 @@ def test_the_noise_options_study_reproduces_the_note_and_the_readme(tmp_path):
         print(label, ratios)
         assert values == ratios, label
         measured.append(ratios)
-    lagged, filtered, washed = measured
+    lagged, filtered, washed, observed = measured
     readme = _readme_from('The lab set (`--sensors lab`')
     readme = readme[:readme.index('\n\n')]
     within = max(filtered[:2] + filtered[3:5], key=float)
-    for value in (within, lagged[3], filtered[2], filtered[5], washed[2], washed[5], washed[0]):
+    observed_within = max(observed[:2] + observed[3:5], key=float)
+    observed_below = max(observed[2], observed[5], key=float)
+    for value in (within, lagged[3], filtered[5], washed[0], observed_within, observed_below):
         assert value in readme, value
     assert float(lagged[3]) > 1.2 and float(within) < 1.10
     assert float(filtered[2]) < 1.0 < float(filtered[5])
     assert float(washed[2]) < 1.0 and float(washed[5]) < 1.0 and float(washed[0]) > 1.10
+    assert float(observed_within) < 1.10 and float(observed_below) < 1.0
