@@ -145,11 +145,11 @@ def _saved_runs(out):
                for name in os.listdir(parts) if name.endswith('.parquet'))
 
 
-#: A study long enough to lose a worker in the middle: 60 runs of 300 s (most of it quiet
-#: after the record; ~0.15-0.25 s each, so the first results are saved, 2 s in, when more
+#: A study long enough to lose a worker in the middle: 60 runs of 200 s (most of it quiet
+#: after the record; ~0.1-0.17 s each, so the first results are saved, 2 s in, when more
 #: than half the runs are still to come).
 LONG = {'title': 'long', 'records': [{'source': 'el-centro', 'time_scale': 5.0}],
-        'duration': 300.0, 'amplitudes': [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
+        'duration': 200.0, 'amplitudes': [0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4, 1.5],
         'strategies': ['adaptive', 'lqg', 'passive-on'],
         'variants': {'nominal': {}, 'stiffer reference': {'reference.zeta': 1.5}}}
 
