@@ -546,3 +546,17 @@ def test_the_noise_options_study_reproduces_the_note_and_the_readme(tmp_path):
     assert float(filtered[2]) < 1.0 < float(filtered[5])
     assert float(washed[2]) < 1.0 and float(washed[5]) < 1.0 and float(washed[0]) > 1.10
     assert float(observed_within) < 1.10 and float(observed_below) < 1.0
+
+
+def test_the_noise_robust_params_file_is_the_measured_combination():
+    """config/noise_robust.yaml sets what the study's last combination measured, no more."""
+    with open(os.path.join(REPO, 'config', 'noise_robust.yaml')) as handle:
+        sections = yaml.safe_load(handle)
+    values = {}
+    for body in sections.values():
+        values.update(body['ros__parameters'])
+    study = load_study('noise_options')
+    measured = dict(study.parameters, **study.variants[
+        'adaptive washout 30, lag 5 ms, delta 100, L 1e-4, observed; noise-free'])
+    del measured['strategies']
+    assert values == measured
