@@ -2,8 +2,8 @@
 # (doc/2026-12-21-noise-options.md): within 10 % of its noise-free response and below LQG +
 # inverse's RMS at every floor under 1 % and 3 % noise, the lab set and both
 # (config/studies/noise_options.yaml), at about +20 % RMS on El Centro x5's floors 2-3
-# noise-free. Add it after a scenario file, for every node of the fully adaptive loop (the LQG
-# controller refuses observe_ideal_sensors: its law filters the sensors itself):
+# noise-free. Add it after a scenario file, for every node (with LQG + inverse the identifier
+# and the inverse read the observer too; the LQG law filters the sensors itself):
 #   graph --ros-args --params-file config/el_centro_adaptive.yaml \
 #     --params-file config/noise_robust.yaml
 /**:

@@ -100,9 +100,6 @@ def build_lqg(values, dt):
     # here, not at the top: core.lqg loads scipy, which only the LQG node needs at start-up
     from mr_adaptive_control.core.lqg import ClippedOptimalController, LQGForceCommand
     from mr_adaptive_control.core.observer import LAB_FILTER_KEYWORDS
-    if values['observe_ideal_sensors'] and values['sensors'] == 'ideal':
-        raise ConfigError('observe_ideal_sensors is for the fully adaptive loop: the LQG law '
-                          'filters the ideal sensors itself')
     keywords = params.prefixed(values, 'lqg')
     if values['sensors'] == 'lab':
         # the lab set's filter is the state observer's (core.lqg)

@@ -246,8 +246,8 @@ PARAMETERS = _rows(
     Param('observe_ideal_sensors', False, '', 'with sensors: ideal, the identifier, reference '
           "and inverse read the state observer's estimates of x, x' and the stroke rate, "
           "filtered from every floor's measured x and x' (observer.displacement_noise_std, "
-          "observer.velocity_noise_std), not the readings (false: the paper's); the fully "
-          'adaptive loop only (the LQG law filters the sensors itself)'),
+          "observer.velocity_noise_std), not the readings (false: the paper's); the LQG law "
+          'filters the sensors itself'),
     # -- the state observer of the lab sensor set, or of the ideal one (core.observer)
     Param('observer.process_noise_std', 0.3, 'm/s^2', 'state observer: white acceleration '
           'of each floor (standard deviation); the LQG filter uses it with sensors: lab',

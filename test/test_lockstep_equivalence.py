@@ -50,12 +50,16 @@ def _offline(strategy, params):
     ('adaptive', False, {'sensors': 'lab'}), ('lqg', True, {'sensors': 'lab'}),
     ('clipped-optimal', False, {'sensors': 'lab'}),
     ('adaptive', False, {'observe_ideal_sensors': True}),
-    ('adaptive', True, {'observe_ideal_sensors': True})])
+    ('adaptive', True, {'observe_ideal_sensors': True}),
+    ('lqg', False, {'observe_ideal_sensors': True, 'inverse.voltage_filter': 0.005}),
+    ('lqg', True, {'sensors': 'lab', 'observer.ground_zeroing': 0.5})])
 def test_lockstep_graph_equals_offline_runner(strategy, bundle, options):
     """
     Also with sensor_bundle, the reference's limits, the voltage lag, the lab set, the observer.
 
-    The observer: the ideal set read through it (observe_ideal_sensors).
+    The observer: the ideal set read through it (observe_ideal_sensors), by the adaptive loop
+    and by LQG + inverse's identifier and inverse (the LQG law reads the sensors), and the lab
+    set's table accelerometer zeroing, which LQG's own filter does once.
 
     With ``sensor_bundle`` the controllers read /structure/measurement only; with the damper
     limits the reference controller reads /damper/estimate too. With the lab set the topics

@@ -455,7 +455,26 @@ def test_the_observer_needs_the_dead_band_and_the_z_observer_gains():
     assert np.max(_el_centro_peaks(0.03, 5, observe_ideal_sensors=True) / clean) < 1.10
 
 
-def test_the_ideal_sets_observer_is_refused_by_the_lqg_law():
-    values = strategies.scenario_values('lqg', observe_ideal_sensors=True)
-    with pytest.raises(ConfigError, match='observe_ideal_sensors is for the fully adaptive loop'):
-        builders.build_lqg(values, DT)
+def test_through_the_observer_the_lqg_law_reads_the_measured_sample():
+    """
+    LQG + inverse through the observer: the identifier and inverse read it, the law does not.
+
+    The law's f_c equals that of the same law fed the measured samples (its own filter reads
+    the sensors), while the voltage differs from the run without the observer.
+    """
+    noisy = dict(scenario.scenario_overrides(noise=0.03), **BELOW_LQG)
+    del noisy['reference.washout']
+    runs = {}
+    for observed in (False, True):
+        plant, controller = strategies.build('lqg', strategies.scenario_values(
+            'lqg', **noisy, observe_ideal_sensors=observed), DT)
+        runs[observed] = runner.run(plant, controller, 3.0)
+    law = LQGForceCommand(ShearBuilding(), DT)
+    plant, _ = strategies.build('lqg', strategies.scenario_values('lqg', **noisy), DT)
+    samples = []
+    plant.reset()
+    for voltage in runs[True].voltage:
+        samples.append(law.update(plant.measure()))
+        plant.step(voltage)
+    np.testing.assert_allclose(runs[True].telemetry['force_command'], samples, rtol=0, atol=1e-9)
+    assert not np.array_equal(runs[True].voltage, runs[False].voltage)

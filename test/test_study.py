@@ -481,7 +481,7 @@ _OPTIONS = {'`inverse.voltage_filter: 0.02`': ('lag 20 ms', 'lag 20 ms'),
                 'washout 30, lag 5 ms', 'lag 5 ms'),
             'and `inverse.delta: 100`, `*.observer_gain: 1e-4`, `observe_ideal_sensors`': (
                 'washout 30, lag 5 ms, delta 100, L 1e-4, observed',
-                'lag 5 ms, delta 100, L 1e-4')}
+                'lag 5 ms, delta 100, L 1e-4, observed')}
 _NOISY = ('noise 1 %', 'noise 3 %', 'lab', 'lab, noise 1 %', 'lab, noise 3 %')
 
 

@@ -1,9 +1,10 @@
 # Noise robustness against LQG (mrac study config/studies/noise_options.yaml): the adaptive
 # loop with the options that keep it near its noise-free response (inverse.voltage_filter,
 # identifier.regression_filter, inverse.delta with the z-observer gains of (9),
-# observe_ideal_sensors) or below LQG + inverse (reference.washout), under sensor noise of 1 % and 3 % of each signal's passive-off
-# peak, the lab sensor set and both; LQG + inverse with the same voltage lag, dead band and
-# gains (its identifier and inverse are the adaptive loop's). Every run zeroes the lab's table
+# observe_ideal_sensors) or below LQG + inverse (reference.washout), under sensor noise of 1 %
+# and 3 % of each signal's passive-off peak, the lab sensor set and both; LQG + inverse with
+# the same voltage lag, dead band, gains and observer (its identifier and inverse are the
+# adaptive loop's; its law filters the sensors itself). Every run zeroes the lab's table
 # accelerometer over the quiet first second (observer.ground_zeroing). Variant names:
 # "<strategy> <options>; <sensors>". The ratios: test/test_study.py,
 # doc/2026-12-21-noise-options.md.
@@ -54,11 +55,11 @@ variants:
   lqg lag 5 ms; lab: {inverse.voltage_filter: 0.005, sensors: lab, strategies: [lqg]}
   lqg lag 5 ms; lab, noise 1 %: {inverse.voltage_filter: 0.005, sensors: lab, noise: 0.01, strategies: [lqg]}
   lqg lag 5 ms; lab, noise 3 %: {inverse.voltage_filter: 0.005, sensors: lab, noise: 0.03, strategies: [lqg]}
-  lqg lag 5 ms, delta 100, L 1e-4; noise-free: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, strategies: [lqg]}
-  lqg lag 5 ms, delta 100, L 1e-4; noise 1 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, noise: 0.01, strategies: [lqg]}
-  lqg lag 5 ms, delta 100, L 1e-4; noise 3 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, noise: 0.03, strategies: [lqg]}
-  lqg lag 5 ms, delta 100, L 1e-4; lab: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, strategies: [lqg]}
-  lqg lag 5 ms, delta 100, L 1e-4; lab, noise 1 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, noise: 0.01, strategies: [lqg]}
-  lqg lag 5 ms, delta 100, L 1e-4; lab, noise 3 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, sensors: lab, noise: 0.03, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4, observed; noise-free: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, observe_ideal_sensors: true, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4, observed; noise 1 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, observe_ideal_sensors: true, noise: 0.01, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4, observed; noise 3 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, observe_ideal_sensors: true, noise: 0.03, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4, observed; lab: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, observe_ideal_sensors: true, sensors: lab, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4, observed; lab, noise 1 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, observe_ideal_sensors: true, sensors: lab, noise: 0.01, strategies: [lqg]}
+  lqg lag 5 ms, delta 100, L 1e-4, observed; lab, noise 3 %: {inverse.voltage_filter: 0.005, inverse.delta: 100.0, identifier.observer_gain: 1.0e-4, inverse.observer_gain: 1.0e-4, observe_ideal_sensors: true, sensors: lab, noise: 0.03, strategies: [lqg]}
 seeds: [0, 1, 2]
 out: out/noise_options

@@ -6,7 +6,9 @@ or the LQG baseline) with the adaptive identifier and the inverse voltage contro
 paper's comparison of section V.C changes only the force law. The compiled closed loop
 (:mod:`compiled`) calls the three parts' kernels in the same order as :meth:`update`. A force
 law whose ``uses_force_range`` is true also gets the forces the inverse can command now
-(:meth:`InverseVoltageController.force_range`).
+(:meth:`InverseVoltageController.force_range`). Read through a state observer, the identifier
+and the inverse read its estimate, and so does the force law unless it filters the sensors
+itself (``FILTERS_SENSORS``: the LQG law), which reads the sample as measured, as its node does.
 """
 
 from mr_adaptive_control.core.signals import Controller
@@ -28,13 +30,18 @@ class InverseControlLoop(Controller):
 
     def update(self, measurement):
         """Identify, command, invert: the voltage for [t_k, t_k+1]."""
-        estimate = self.identifier.update(measurement)
+        return self.update_observed(measurement, measurement)
+
+    def update_observed(self, estimated, measured):
+        """As :meth:`update` on ``estimated``; a force law filtering itself reads ``measured``."""
+        estimate = self.identifier.update(estimated)
+        law_reads = measured if getattr(self.force_law, 'FILTERS_SENSORS', False) else estimated
         if self.force_law.uses_force_range:
             force_command = self.force_law.update(
-                measurement, self.inverse.force_range(measurement, estimate))
+                law_reads, self.inverse.force_range(estimated, estimate))
         else:
-            force_command = self.force_law.update(measurement)
-        return self.inverse.update(force_command, measurement, estimate)
+            force_command = self.force_law.update(law_reads)
+        return self.inverse.update(force_command, estimated, estimate)
 
     def telemetry(self):
         """Return the force law's and the identifier's telemetry, and the unclipped v_c."""

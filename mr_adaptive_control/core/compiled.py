@@ -211,7 +211,9 @@ def _closed_loop(model_id, model, settings, s, d, energy, work, ground, voltage,
             low, high = force_range(out_params, read[SAMPLE_RATE], ident_state, theta_at,
                                     z_hat, eps, sigma_1)
             # the force law writes row[:width], the identifier row[width:-1]
-            fc = _force_law(force_law, force_state, force_params, read, low, high, row)
+            # the LQG law filters the sensors itself: it reads the sample as measured
+            fc = _force_law(force_law, force_state, force_params,
+                            seen if force_law == LQG else read, low, high, row)
             identifier_telemetry(ident_state, row, width)
             command = inverse_update(out_state, out_params, fc, read[SAMPLE_RATE],
                                      ident_state, theta_at, z_hat, eps, sigma_1)

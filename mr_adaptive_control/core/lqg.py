@@ -197,6 +197,8 @@ class LQGForceCommand:
 
     #: the law does not read the damper's force range (``core.adaptive``)
     uses_force_range = False
+    #: its Kalman filter reads the sensors: through an observer it reads the measured sample
+    FILTERS_SENSORS = True
 
     def __init__(self, structure, dt=1e-3, acc_weight=DEFAULT_ACC_WEIGHT,
                  force_weight=DEFAULT_FORCE_WEIGHT, drift_weight=0.0, measured_floors=(1, 2),

@@ -483,8 +483,8 @@ class ObservedController(Controller):
         self.controller.reset()
 
     def update(self, measurement):
-        """Estimate, then return the controller's voltage for the estimated sample."""
-        return self.controller.update(self.observer.update(measurement))
+        """Estimate, then return the controller's voltage (``Controller.update_observed``)."""
+        return self.controller.update_observed(self.observer.update(measurement), measurement)
 
     def telemetry(self):
         """Return the controller's telemetry and the estimated stroke rate (m/s)."""

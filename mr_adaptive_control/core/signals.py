@@ -118,6 +118,16 @@ class Controller:
         """Return the voltage (V) to apply over the next sample."""
         raise NotImplementedError
 
+    def update_observed(self, estimated, measured):
+        """
+        Return the voltage for a sample read through a state observer.
+
+        ``estimated`` has the observer's x, x' and stroke rate, ``measured`` is the sample as
+        the sensors gave it; a controller reads the estimate unless it filters the sensors
+        itself (:class:`adaptive.InverseControlLoop`).
+        """
+        return self.update(estimated)
+
     def telemetry(self):
         """Named internal signals after the last update (plain floats)."""
         return {}
