@@ -26,20 +26,13 @@ CONFIG_FILES = sorted(glob.glob(os.path.join(REPO, 'config', '*.yaml')))
 NAMESPACES = ('/building_a', '/lab/rig_2')
 
 
-def _overrides(params_file, name, namespace):
+def _overrides(context, name, namespace):
     """Return the parameter overrides rcl gives node ``name`` in ``namespace``."""
-    context = rclpy.Context()
-    rclpy.init(context=context, args=['test', '--ros-args', '--params-file', params_file],
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    node = Node(name, namespace=namespace, context=context, start_parameter_services=False)
     try:
-        node = Node(name, namespace=namespace, context=context,
-                    start_parameter_services=False)
-        try:
-            return {key: value.value for key, value in node._parameter_overrides.items()}
-        finally:
-            node.destroy_node()
+        return {key: value.value for key, value in node._parameter_overrides.items()}
     finally:
-        rclpy.shutdown(context=context)
+        node.destroy_node()
 
 
 @pytest.mark.parametrize('params_file', CONFIG_FILES, ids=os.path.basename)
@@ -48,12 +41,19 @@ def test_every_section_applies_under_a_namespace(params_file):
     with open(params_file) as handle:
         sections = yaml.safe_load(handle)
     names = {key.rsplit('/', 1)[-1] for key in sections if key != '/**'} | {'plant'}
-    for name in sorted(names):
-        at_root = _overrides(params_file, name, '/')
-        assert at_root, f'{name}: no values at the root'
-        for namespace in NAMESPACES:
-            assert _overrides(params_file, name, namespace) == at_root, \
-                f'{os.path.basename(params_file)}: {namespace}/{name} misses its section'
+    # one context (one DDS participant) per file: the nodes only read their overrides
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['test', '--ros-args', '--params-file', params_file],
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        for name in sorted(names):
+            at_root = _overrides(context, name, '/')
+            assert at_root, f'{name}: no values at the root'
+            for namespace in NAMESPACES:
+                assert _overrides(context, name, namespace) == at_root, \
+                    f'{os.path.basename(params_file)}: {namespace}/{name} misses its section'
+    finally:
+        rclpy.shutdown(context=context)
 
 
 @pytest.mark.ros
