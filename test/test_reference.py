@@ -28,16 +28,22 @@ def _meas(x, xd, ag=0.0, force=0.0, t=0.0):
                        voltage=0.0)
 
 
-@pytest.mark.parametrize('omega, zeta', [(0.5, 0.7), (20.0, 0.3)])
-def test_filter_is_exact_zoh_of_its_transfer_function(omega, zeta):
-    """xi_1 - x1' = q = exact ZOH of (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g) (lsim)."""
-    dt = 1e-3
-    n = 3000
-    rng = np.random.default_rng(1)
+def _filter_inputs(dt, seed, n=3000):
+    """Return (t, x1, x1', x''_g): sines with noise, for the filters' ZOH tests."""
+    rng = np.random.default_rng(seed)
     t = np.arange(n) * dt
     x1 = 0.01 * np.sin(2.0 * math.pi * 3.0 * t) + 1e-3 * rng.standard_normal(n)
     v1 = rng.standard_normal(n)
     ag = 3.0 * np.sin(2.0 * math.pi * 1.3 * t) + rng.standard_normal(n)
+    return t, x1, v1, ag
+
+
+@pytest.mark.parametrize('omega, zeta', [(0.5, 0.7), (20.0, 0.3)])
+def test_filter_is_exact_zoh_of_its_transfer_function(omega, zeta):
+    """xi_1 - x1' = q = exact ZOH of (s + 2 zeta omega)^-1 (omega^2 x1 + x''_g) (lsim)."""
+    dt = 1e-3
+    t, x1, v1, ag = _filter_inputs(dt, 1)
+    n = t.size
     ctl = AdaptiveReferenceController(dt, omega=omega, zeta=zeta, **LITERAL)
     q = np.empty(n)
     for k in range(n):
@@ -57,12 +63,8 @@ def test_washout_filter_is_exact_zoh_of_its_transfer_function(omega_w):
     omega)^-1 (omega^2 x1 + x''_g - g_L), the entry -omega^2 x1 + 2 zeta omega q + g_L (lsim).
     """
     dt, omega, zeta = 1e-3, 0.5, 0.7
-    n = 3000
-    rng = np.random.default_rng(2)
-    t = np.arange(n) * dt
-    x1 = 0.01 * np.sin(2.0 * math.pi * 3.0 * t) + 1e-3 * rng.standard_normal(n)
-    v1 = rng.standard_normal(n)
-    ag = 3.0 * np.sin(2.0 * math.pi * 1.3 * t) + rng.standard_normal(n)
+    t, x1, v1, ag = _filter_inputs(dt, 2)
+    n = t.size
     ctl = AdaptiveReferenceController(dt, omega=omega, zeta=zeta, washout=omega_w, **LITERAL)
     q, phi_5 = np.empty(n), np.empty(n)
     for k in range(n):

@@ -21,6 +21,7 @@ class InverseControlLoop(Controller):
         self.force_law = force_law
         self.identifier = identifier
         self.inverse = inverse
+        self._law_reads_measured = force_law.FILTERS_SENSORS
 
     def reset(self):
         """Reset all three parts."""
@@ -35,7 +36,7 @@ class InverseControlLoop(Controller):
     def update_observed(self, estimated, measured):
         """As :meth:`update` on ``estimated``; a force law filtering itself reads ``measured``."""
         estimate = self.identifier.update(estimated)
-        law_reads = measured if getattr(self.force_law, 'FILTERS_SENSORS', False) else estimated
+        law_reads = measured if self._law_reads_measured else estimated
         if self.force_law.uses_force_range:
             force_command = self.force_law.update(
                 law_reads, self.inverse.force_range(estimated, estimate))

@@ -206,6 +206,24 @@ def lab_filter(structure, dt, process_noise_std, acceleration_noise_std, stroke_
                              ground_zeroing=zeroing)
 
 
+def ideal_filter(structure, dt, process_noise_std, displacement_noise_std, velocity_noise_std,
+                 ground_zeroing=0.0):
+    """
+    Return (parameter vector, L) of the ideal set's filter: every floor's x and x' measured.
+
+    The stds and the zeroing window validated here, named as the keywords; no offset states
+    (the ideal set has no bias).
+    """
+    n = structure.n
+    return kalman_parameters(
+        structure, dt, 'ideal',
+        [check.positive('displacement_noise_std', displacement_noise_std)] * n
+        + [check.positive('velocity_noise_std', velocity_noise_std)] * n,
+        check.positive('process_noise_std', process_noise_std),
+        measured_floors=range(1, n + 1),
+        ground_zeroing=check.non_negative('ground_zeroing', ground_zeroing))
+
+
 @kernel(inline='always')
 def _layout(p):
     """
@@ -420,13 +438,9 @@ class StateObserver:
                 structure, self.dt, process_noise_std, acceleration_noise_std,
                 stroke_noise_std, acceleration_bias_drift, stroke_bias_drift, ground_zeroing)
         elif sensors == 'ideal':
-            filter_params, self.kalman_gain = kalman_parameters(
-                structure, self.dt, 'ideal',
-                [check.positive('displacement_noise_std', displacement_noise_std)] * n
-                + [check.positive('velocity_noise_std', velocity_noise_std)] * n,
-                check.positive('process_noise_std', process_noise_std),
-                measured_floors=range(1, n + 1),
-                ground_zeroing=check.non_negative('ground_zeroing', ground_zeroing))
+            filter_params, self.kalman_gain = ideal_filter(
+                structure, self.dt, process_noise_std, displacement_noise_std,
+                velocity_noise_std, ground_zeroing)
         else:
             raise check.ConfigError(f'sensors must be one of {", ".join(SENSOR_SETS)}, '
                                     f'got {sensors!r}')

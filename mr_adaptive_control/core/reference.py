@@ -318,6 +318,9 @@ class AdaptiveReferenceController:
 
     rejected = state_value(_REJECTED, int, 'Return the number of rejected samples.')
 
+    #: its sample is the one its controllers read (through an observer, the estimate)
+    FILTERS_SENSORS = False
+
     @property
     def uses_force_range(self):
         """Return whether :meth:`update` reads the damper's force range (module doc)."""
